@@ -1,0 +1,155 @@
+//! The one in-memory dataset type every reader produces.
+
+use glam::DVec3;
+use image::{GrayImage, RgbaImage};
+use screwsplat_math::Camera;
+use std::path::PathBuf;
+
+/// Where a dataset was read from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// Our layout: per-configuration nerfstudio `transforms.json` plus
+    /// `articulation.json`.
+    Screwsplat,
+    /// The official ScrewSplat layout (`.npy` cameras).
+    Official,
+    /// The PARIS layout (`start/`, `end/`).
+    Paris,
+    /// Built in memory.
+    Memory,
+}
+
+/// One image with its camera.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Name of the frame (file stem), stable across configurations of the
+    /// same view.
+    pub name: String,
+    /// Camera of this frame.
+    pub camera: Camera,
+    /// RGBA image; alpha is the object mask where the source has one
+    /// (fully opaque otherwise).
+    pub image: RgbaImage,
+    /// A separate mask, where the source gives one.
+    pub mask: Option<GrayImage>,
+    /// Depth (camera z, scene units) per pixel, row-major, 0 where there is
+    /// no surface; where the source gives one.
+    pub depth: Option<Vec<f32>>,
+    /// Part id per pixel (0 = base, 1 + i = part moved by ground-truth joint
+    /// i, 255 = background), where the source gives one.
+    pub segmentation: Option<GrayImage>,
+}
+
+/// The frames of one joint configuration.
+#[derive(Debug, Clone)]
+pub struct Configuration {
+    /// Name (usually the folder name).
+    pub name: String,
+    /// Ground-truth joint values of this configuration, one per
+    /// ground-truth joint, when known.
+    pub values: Option<Vec<f64>>,
+    /// Frames.
+    pub frames: Vec<Frame>,
+}
+
+/// Ground-truth joint type: only the two the method models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointType {
+    /// Rotation about an axis (continuous joints are revolute here).
+    Revolute,
+    /// Translation along an axis.
+    Prismatic,
+}
+
+impl JointType {
+    /// Parses `revolute`/`continuous`/`rotate` and `prismatic`/`translate`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "revolute" | "continuous" | "rotate" => Some(Self::Revolute),
+            "prismatic" | "translate" => Some(Self::Prismatic),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Revolute => "revolute",
+            Self::Prismatic => "prismatic",
+        }
+    }
+}
+
+/// A ground-truth joint, in world coordinates of the reference
+/// configuration (the axis of a joint that is itself carried by another
+/// moving part is given at the first configuration).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct GtJoint {
+    /// Name.
+    pub name: String,
+    /// Type.
+    #[serde(rename = "type")]
+    pub kind: JointType,
+    /// Unit axis direction.
+    pub axis: DVec3,
+    /// A point on the axis (for revolute joints, the point nearest the
+    /// object centre).
+    pub point: DVec3,
+    /// Value per training configuration (radians or scene units).
+    pub values: Vec<f64>,
+    /// Value per evaluation configuration, when there are any.
+    #[serde(default)]
+    pub eval_values: Vec<f64>,
+    /// Joint limits `[lower, upper]`.
+    pub limits: [f64; 2],
+}
+
+/// Points sampled on the surface of one rigid part (or the whole object) at
+/// one configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceSamples {
+    /// Name of the configuration the points belong to.
+    pub config: String,
+    /// Part name: `static`, `movable_<i>` (i = 1-based ground-truth joint
+    /// index) or `whole`.
+    pub part: String,
+    /// Index of the ground-truth joint that moves this part (`None` for the
+    /// static part and the whole object).
+    pub joint: Option<usize>,
+    /// The points.
+    pub points: Vec<DVec3>,
+}
+
+/// Ground truth of an articulated object.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GroundTruth {
+    /// Joints, in the order of configuration values.
+    pub joints: Vec<GtJoint>,
+    /// Surface samples per part and configuration (training and eval).
+    pub samples: Vec<SurfaceSamples>,
+}
+
+/// A dataset: K training configurations, optional unseen evaluation
+/// configurations, optional ground truth.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// Where it came from.
+    pub source: PathBuf,
+    /// Its format.
+    pub format: Format,
+    /// Training configurations, in order.
+    pub configurations: Vec<Configuration>,
+    /// Unseen (e.g. midpoint) configurations for appearance metrics.
+    pub eval: Vec<Configuration>,
+    /// Ground truth, when known.
+    pub ground_truth: Option<GroundTruth>,
+}
+
+impl Dataset {
+    /// Total number of training frames.
+    pub fn frame_count(&self) -> usize {
+        self.configurations.iter().map(|c| c.frames.len()).sum()
+    }
+}

@@ -1,0 +1,5 @@
+//! Datasets of articulated objects.
+
+pub mod dataset;
+
+pub use dataset::*;

@@ -1,0 +1,12 @@
+//! Geometry shared by every stage of screwsplat: rigid transforms, pinhole
+//! cameras in the OpenCV convention, conversions from the OpenGL/Blender
+//! convention used by nerfstudio files, and the paper's 48-camera rig.
+
+pub mod camera;
+pub mod rigid;
+pub mod rig;
+
+pub use camera::{Camera, Intrinsics};
+pub use glam;
+pub use rig::{paper_rig, RigSpec};
+pub use rigid::{Rigid, RigidError};
