@@ -16,6 +16,8 @@ pub enum Format {
     Official,
     /// The PARIS layout (`start/`, `end/`).
     Paris,
+    /// A single nerfstudio / Blender `transforms.json` (one configuration).
+    Nerfstudio,
     /// Built in memory.
     Memory,
 }
@@ -147,9 +149,47 @@ pub struct Dataset {
     pub ground_truth: Option<GroundTruth>,
 }
 
+/// How close two joint values must be to count as the same configuration:
+/// loose enough for values stored in single precision.
+pub const SAME_VALUE_TOLERANCE: f64 = 1e-5;
+
 impl Dataset {
     /// Total number of training frames.
     pub fn frame_count(&self) -> usize {
         self.configurations.iter().map(|c| c.frames.len()).sum()
+    }
+
+    /// Evaluation configurations whose joint values differ from those of
+    /// every training configuration (within [`SAME_VALUE_TOLERANCE`]): the
+    /// ones appearance metrics at unseen configurations use. Evaluation
+    /// configurations without values count as unseen.
+    pub fn unseen_eval(&self) -> Vec<&Configuration> {
+        self.eval
+            .iter()
+            .filter(|e| !self.is_training_state(e))
+            .collect()
+    }
+
+    /// Whether a configuration has the joint values of a training
+    /// configuration.
+    pub fn is_training_state(&self, c: &Configuration) -> bool {
+        let Some(v) = &c.values else { return false };
+        self.configurations.iter().any(|t| {
+            t.values.as_ref().is_some_and(|tv| {
+                tv.len() == v.len()
+                    && tv
+                        .iter()
+                        .zip(v)
+                        .all(|(a, b)| (a - b).abs() <= SAME_VALUE_TOLERANCE)
+            })
+        })
+    }
+
+    /// A training or evaluation configuration by name.
+    pub fn configuration(&self, name: &str) -> Option<&Configuration> {
+        self.configurations
+            .iter()
+            .chain(&self.eval)
+            .find(|c| c.name == name)
     }
 }

@@ -26,7 +26,12 @@ pub struct Intrinsics {
 impl Intrinsics {
     /// Checks that every value is finite and positive where it must be.
     pub fn validate(&self) -> Result<(), String> {
-        for (name, v) in [("fx", self.fx), ("fy", self.fy), ("cx", self.cx), ("cy", self.cy)] {
+        for (name, v) in [
+            ("fx", self.fx),
+            ("fy", self.fy),
+            ("cx", self.cx),
+            ("cy", self.cy),
+        ] {
             if !v.is_finite() {
                 return Err(format!("intrinsic {name} is not finite ({v})"));
             }
@@ -38,7 +43,10 @@ impl Intrinsics {
             ));
         }
         if self.width == 0 || self.height == 0 {
-            return Err(format!("image size {}x{} is empty", self.width, self.height));
+            return Err(format!(
+                "image size {}x{} is empty",
+                self.width, self.height
+            ));
         }
         Ok(())
     }
@@ -196,7 +204,10 @@ impl Camera {
 
     /// The same camera at another resolution.
     pub fn scaled_to(&self, width: u32, height: u32) -> Self {
-        Self::new(self.intrinsics.scaled_to(width, height), self.world_to_camera)
+        Self::new(
+            self.intrinsics.scaled_to(width, height),
+            self.world_to_camera,
+        )
     }
 }
 
@@ -231,14 +242,16 @@ mod tests {
         let cam = Camera::look_at(k(), DVec3::new(-0.3, 0.9, 0.4), DVec3::ZERO, DVec3::Z);
         let gl = cam.to_opengl_c2w();
         let back = Camera::from_opengl_c2w(k(), gl.to_rows()).unwrap();
-        assert!(back
-            .world_to_camera
-            .rotation
-            .abs_diff_eq(cam.world_to_camera.rotation, 1e-12));
-        assert!(back
-            .world_to_camera
-            .translation
-            .abs_diff_eq(cam.world_to_camera.translation, 1e-12));
+        assert!(
+            back.world_to_camera
+                .rotation
+                .abs_diff_eq(cam.world_to_camera.rotation, 1e-12)
+        );
+        assert!(
+            back.world_to_camera
+                .translation
+                .abs_diff_eq(cam.world_to_camera.translation, 1e-12)
+        );
         // OpenGL cameras look down -z.
         let fwd = gl.rotation * DVec3::new(0.0, 0.0, -1.0);
         assert!(fwd.dot(-cam.center().normalize()) > 0.999);

@@ -3,10 +3,12 @@
 //! convention used by nerfstudio files, and the paper's 48-camera rig.
 
 pub mod camera;
-pub mod rigid;
 pub mod rig;
+pub mod rigid;
+pub mod screw;
 
 pub use camera::{Camera, Intrinsics};
 pub use glam;
-pub use rig::{paper_rig, RigSpec};
+pub use rig::{RigSpec, paper_rig};
 pub use rigid::{Rigid, RigidError};
+pub use screw::{Screw, ScrewJacobian, ScrewKind};

@@ -57,8 +57,8 @@ impl RigSpec {
             .to_radians();
             for i in 0..self.per_ring {
                 let az = (360.0 * i as f64 / self.per_ring as f64).to_radians();
-                let eye = self.radius
-                    * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+                let eye =
+                    self.radius * DVec3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
                 out.push(Camera::look_at(k, eye, DVec3::ZERO, DVec3::Z));
             }
         }
@@ -82,7 +82,10 @@ mod tests {
         let r = cams[0].world_to_camera.rotation.transpose(); // rows as columns
         // Values read from the official sample's extrinsics/image_000.npy.
         assert!(r.x_axis.abs_diff_eq(DVec3::new(0.0, 1.0, 0.0), 1e-9));
-        assert!(r.y_axis.abs_diff_eq(DVec3::new(0.173648, 0.0, -0.984808), 1e-6));
+        assert!(
+            r.y_axis
+                .abs_diff_eq(DVec3::new(0.173648, 0.0, -0.984808), 1e-6)
+        );
         let c13 = cams[13].center();
         assert!(c13.abs_diff_eq(DVec3::new(0.774, 0.447, 0.449), 1e-3));
         assert!((cams[0].intrinsics.fx - 151.425).abs() < 1e-9);

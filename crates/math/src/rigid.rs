@@ -18,7 +18,9 @@ pub enum RigidError {
     #[error("bottom row is {0:?}, expected [0, 0, 0, 1]")]
     BadBottomRow([f64; 4]),
     /// The 3x3 block is not orthonormal with determinant +1.
-    #[error("rotation block is not orthonormal (max |R^T R - I| = {orthogonality:.2e}, det = {det:.4})")]
+    #[error(
+        "rotation block is not orthonormal (max |R^T R - I| = {orthogonality:.2e}, det = {det:.4})"
+    )]
     NotRotation {
         /// Largest deviation of `R^T R` from the identity.
         orthogonality: f64,
@@ -100,10 +102,7 @@ impl Rigid {
             DVec3::new(m[0][2], m[1][2], m[2][2]),
         );
         check_rotation(&rotation)?;
-        Ok(Self::new(
-            rotation,
-            DVec3::new(m[0][3], m[1][3], m[2][3]),
-        ))
+        Ok(Self::new(rotation, DVec3::new(m[0][3], m[1][3], m[2][3])))
     }
 
     /// Row-major 4x4 matrix.
@@ -124,7 +123,12 @@ impl Rigid {
             self.rotation.x_axis.extend(0.0),
             self.rotation.y_axis.extend(0.0),
             self.rotation.z_axis.extend(0.0),
-            DVec4::new(self.translation.x, self.translation.y, self.translation.z, 1.0),
+            DVec4::new(
+                self.translation.x,
+                self.translation.y,
+                self.translation.z,
+                1.0,
+            ),
         )
     }
 
@@ -168,10 +172,7 @@ impl std::ops::Mul for Rigid {
 /// Checks that `r` is a rotation within [`ROTATION_TOLERANCE`].
 pub fn check_rotation(r: &DMat3) -> Result<(), RigidError> {
     let d = r.transpose() * *r - DMat3::IDENTITY;
-    let orthogonality = d
-        .to_cols_array()
-        .iter()
-        .fold(0.0f64, |a, v| a.max(v.abs()));
+    let orthogonality = d.to_cols_array().iter().fold(0.0f64, |a, v| a.max(v.abs()));
     let det = r.determinant();
     if !(orthogonality <= ROTATION_TOLERANCE && (det - 1.0).abs() <= ROTATION_TOLERANCE * 3.0) {
         return Err(RigidError::NotRotation { orthogonality, det });
@@ -209,13 +210,22 @@ mod tests {
         );
         let mut m = Rigid::IDENTITY.to_rows();
         m[0][0] = 2.0;
-        assert!(matches!(Rigid::from_rows(m), Err(RigidError::NotRotation { .. })));
+        assert!(matches!(
+            Rigid::from_rows(m),
+            Err(RigidError::NotRotation { .. })
+        ));
         let mut m = Rigid::IDENTITY.to_rows();
         m[0][0] = -1.0; // reflection
-        assert!(matches!(Rigid::from_rows(m), Err(RigidError::NotRotation { .. })));
+        assert!(matches!(
+            Rigid::from_rows(m),
+            Err(RigidError::NotRotation { .. })
+        ));
         let mut m = Rigid::IDENTITY.to_rows();
         m[3][0] = 0.5;
-        assert!(matches!(Rigid::from_rows(m), Err(RigidError::BadBottomRow(_))));
+        assert!(matches!(
+            Rigid::from_rows(m),
+            Err(RigidError::BadBottomRow(_))
+        ));
     }
 
     #[test]

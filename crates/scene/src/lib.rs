@@ -7,8 +7,9 @@
 
 pub mod builtin;
 pub mod mesh;
-pub mod object;
 pub mod obj;
+pub mod object;
+pub mod procedural;
 pub mod sample;
 pub mod urdf;
 

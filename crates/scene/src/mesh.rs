@@ -77,7 +77,9 @@ pub struct Triangle {
 impl Triangle {
     /// Area of the triangle.
     pub fn area(&self) -> f32 {
-        0.5 * (self.p[1] - self.p[0]).cross(self.p[2] - self.p[0]).length()
+        0.5 * (self.p[1] - self.p[0])
+            .cross(self.p[2] - self.p[0])
+            .length()
     }
 
     /// Unit geometric normal (zero for degenerate triangles).
@@ -102,10 +104,11 @@ impl Mesh {
     pub fn append(&mut self, other: &Mesh) {
         let base = self.materials.len() as u32;
         self.materials.extend(other.materials.iter().cloned());
-        self.triangles.extend(other.triangles.iter().map(|t| Triangle {
-            material: t.material + base,
-            ..*t
-        }));
+        self.triangles
+            .extend(other.triangles.iter().map(|t| Triangle {
+                material: t.material + base,
+                ..*t
+            }));
     }
 
     /// Applies `f` to every corner position.

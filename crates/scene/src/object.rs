@@ -358,6 +358,41 @@ impl ArticulatedObject {
         }
         all.bounds()
     }
+
+    /// A placement that scales the root frame uniformly so that the largest
+    /// side of the bounding box at joint values `q` is `max_extent`, and puts
+    /// the box centre at the world origin. The current placement plays no
+    /// part. An object without geometry gets the identity; a degenerate box
+    /// or a `max_extent` that is not positive and finite keeps scale 1.
+    ///
+    /// # Panics
+    ///
+    /// When `q` does not hold one value per movable joint.
+    pub fn fit_placement(&self, q: &[f64], max_extent: f64) -> Placement {
+        let poses = self.link_poses(q);
+        let mut lo = DVec3::INFINITY;
+        let mut hi = DVec3::NEG_INFINITY;
+        for (link, pose) in self.links.iter().zip(&poses) {
+            for p in link.mesh.triangles.iter().flat_map(|t| t.p.iter()) {
+                let w = pose.transform_point(p.as_dvec3());
+                lo = lo.min(w);
+                hi = hi.max(w);
+            }
+        }
+        if lo.x > hi.x {
+            return Placement::default();
+        }
+        let side = (hi - lo).max_element();
+        let scale = if side > 0.0 && max_extent > 0.0 && max_extent.is_finite() {
+            max_extent / side
+        } else {
+            1.0
+        };
+        Placement {
+            scale,
+            offset: -(lo + hi) * 0.5 * scale,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -369,7 +404,11 @@ mod tests {
     fn tri_at(x: f32) -> Mesh {
         Mesh {
             triangles: vec![Triangle {
-                p: [Vec3::new(x, 0.0, 0.0), Vec3::new(x, 1.0, 0.0), Vec3::new(x, 0.0, 1.0)],
+                p: [
+                    Vec3::new(x, 0.0, 0.0),
+                    Vec3::new(x, 1.0, 0.0),
+                    Vec3::new(x, 0.0, 1.0),
+                ],
                 uv: [Vec2::ZERO; 3],
                 material: 0,
             }],
@@ -380,10 +419,22 @@ mod tests {
     fn chain() -> ArticulatedObject {
         // root -fixed-> a -revolute(z at x=1)-> b -prismatic(x)-> c
         let links = vec![
-            Link { name: "root".into(), mesh: Mesh::default() },
-            Link { name: "a".into(), mesh: tri_at(0.0) },
-            Link { name: "b".into(), mesh: tri_at(2.0) },
-            Link { name: "c".into(), mesh: tri_at(3.0) },
+            Link {
+                name: "root".into(),
+                mesh: Mesh::default(),
+            },
+            Link {
+                name: "a".into(),
+                mesh: tri_at(0.0),
+            },
+            Link {
+                name: "b".into(),
+                mesh: tri_at(2.0),
+            },
+            Link {
+                name: "c".into(),
+                mesh: tri_at(3.0),
+            },
         ];
         let joints = vec![
             Joint {
@@ -441,8 +492,14 @@ mod tests {
     #[test]
     fn rejects_two_roots_and_cycles() {
         let links = vec![
-            Link { name: "a".into(), mesh: Mesh::default() },
-            Link { name: "b".into(), mesh: Mesh::default() },
+            Link {
+                name: "a".into(),
+                mesh: Mesh::default(),
+            },
+            Link {
+                name: "b".into(),
+                mesh: Mesh::default(),
+            },
         ];
         assert!(ArticulatedObject::new("x", links.clone(), vec![]).is_err());
         let j = |p, c| Joint {
@@ -455,5 +512,29 @@ mod tests {
             limits: None,
         };
         assert!(ArticulatedObject::new("x", links, vec![j(0, 1), j(1, 0)]).is_err());
+    }
+
+    #[test]
+    fn fit_placement_centres_and_scales() {
+        let mut o = chain();
+        o.placement.scale = 7.0;
+        let q = [0.0, 0.0];
+        let p = o.fit_placement(&q, 2.0);
+        assert!((p.scale - 0.5).abs() < 1e-12);
+        o.placement = p;
+        let (lo, hi) = o.bounds(&q).unwrap();
+        assert!(lo.abs_diff_eq(Vec3::new(-1.0, -0.25, -0.25), 1e-6), "{lo}");
+        assert!(hi.abs_diff_eq(Vec3::new(1.0, 0.25, 0.25), 1e-6), "{hi}");
+        assert_eq!(o.fit_placement(&q, f64::NAN).scale, 1.0);
+        let empty = ArticulatedObject::new(
+            "e",
+            vec![Link {
+                name: "a".into(),
+                mesh: Mesh::default(),
+            }],
+            vec![],
+        )
+        .unwrap();
+        assert_eq!(empty.fit_placement(&[], 1.0), Placement::default());
     }
 }

@@ -1,0 +1,42 @@
+//! Errors of the model's consistency checks.
+
+use thiserror::Error;
+
+/// Why a set of model parameters is inconsistent.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ModelError {
+    /// A per-Gaussian tensor has the wrong number of entries.
+    #[error("tensor `{tensor}` has {got} entries, expected {expected}")]
+    LengthMismatch {
+        /// Name of the tensor.
+        tensor: &'static str,
+        /// Entries expected.
+        expected: usize,
+        /// Entries found.
+        got: usize,
+    },
+    /// A parameter is NaN or infinite.
+    #[error("tensor `{tensor}` holds a non-finite value at entry {index}")]
+    NonFinite {
+        /// Name of the tensor.
+        tensor: &'static str,
+        /// First bad entry (Gaussian, screw or configuration index).
+        index: usize,
+    },
+    /// The number of parts does not match the number of screws.
+    #[error("{n_parts} parts per Gaussian need {expected} screws, found {got}")]
+    PartCount {
+        /// Parts per Gaussian.
+        n_parts: usize,
+        /// Screws expected (`n_parts - 1`).
+        expected: usize,
+        /// Screws found.
+        got: usize,
+    },
+    /// The joint angles were made for other screw kinds.
+    #[error("joint angles do not match the screws: {0}")]
+    AngleMismatch(String),
+    /// The SH layout is invalid.
+    #[error("invalid spherical harmonics: {0}")]
+    InvalidSh(String),
+}

@@ -1,0 +1,33 @@
+//! The ScrewSplat model (CoRL 2025): part-aware Gaussians, screw primitives
+//! with confidences, per-configuration joint angles, and the replication step
+//! that turns them into ordinary Gaussians for the rasterizer, with its
+//! hand-derived backward pass.
+//!
+//! # Model
+//! - [`PartGaussians`] holds `n_g` Gaussians with `n_s + 1` part logits each
+//!   (part 0 is the static base, part `j + 1` follows screw `j`).
+//! - [`Screws`] holds `n_s` screw primitives `(S_j, gamma_j)`; `S_j` is kept
+//!   raw in f64 and re-normalised after every optimiser step.
+//! - [`JointAngles`] holds the bounded joint angles `theta_kj` per
+//!   configuration `k`.
+//! - [`replicate`] builds, for one configuration, the `n_g (n_s + 1)`
+//!   replicated Gaussians of the paper (minus those that cannot be seen);
+//!   [`backward`] maps the rasterizer's gradients back onto every model
+//!   parameter, and [`parsimony`] is the sparsity term on the confidences.
+
+#![warn(missing_docs)]
+
+mod error;
+mod knn;
+mod params;
+mod replicate;
+
+pub use error::ModelError;
+pub use knn::nearest_neighbour_log_scales;
+pub use params::{
+    JointAngles, PartGaussians, ScrewPrimitive, Screws, angle_bounds, bounded_angle,
+    bounded_angle_derivative, sigmoid,
+};
+pub use replicate::{
+    ModelGrads, ReplicaCache, ReplicaMap, ReplicateOptions, backward, parsimony, replicate,
+};

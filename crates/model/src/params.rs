@@ -1,0 +1,643 @@
+//! Model parameters: part-aware Gaussians, screw primitives and joint angles,
+//! stored raw as the optimiser sees them.
+
+use crate::error::ModelError;
+use crate::knn::nearest_neighbour_log_scales;
+use glam::DVec3;
+use rand::Rng;
+use screwsplat_math::{Screw, ScrewKind};
+use serde::{Deserialize, Serialize};
+
+/// The logistic function.
+pub fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+fn sigmoid_f32(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Half-range and centre offset of the bounded joint angle for a kind, as in
+/// the official code: `angle = 2 h sigmoid(x) - h` with `h = 1.57` (radians)
+/// for revolute and `h = 0.3` (scene units) for prismatic joints.
+fn half_range(kind: ScrewKind) -> f64 {
+    match kind {
+        ScrewKind::Revolute => 1.57,
+        ScrewKind::Prismatic => 0.3,
+    }
+}
+
+/// The open interval a joint angle of this kind lives in.
+pub fn angle_bounds(kind: ScrewKind) -> (f64, f64) {
+    let h = half_range(kind);
+    (-h, h)
+}
+
+/// Joint angle from its raw value: `3.14 sigmoid(x) - 1.57` (revolute) or
+/// `0.6 sigmoid(x) - 0.3` (prismatic); `x = 0` gives exactly 0.
+pub fn bounded_angle(kind: ScrewKind, raw: f32) -> f64 {
+    let h = half_range(kind);
+    2.0 * h * sigmoid(raw as f64) - h
+}
+
+/// `d bounded_angle / d raw`.
+pub fn bounded_angle_derivative(kind: ScrewKind, raw: f32) -> f64 {
+    let s = sigmoid(raw as f64);
+    2.0 * half_range(kind) * s * (1.0 - s)
+}
+
+/// Part-aware Gaussians in structure-of-arrays layout (f32).
+///
+/// Each Gaussian carries the 3DGS parameters in the layout of
+/// [`screwsplat_render::Gaussians`] plus `n_parts = n_screws + 1` part
+/// logits; their softmax is the part probability `m_i` (part 0 is the static
+/// base, part `j + 1` the part moved by screw `j`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct PartGaussians {
+    /// Centres in the canonical (rest) configuration.
+    pub means: Vec<[f32; 3]>,
+    /// Rotations as `(w, x, y, z)` quaternions, not necessarily unit.
+    pub quats: Vec<[f32; 4]>,
+    /// Log standard deviations along the local axes.
+    pub log_scales: Vec<[f32; 3]>,
+    /// Opacity before the sigmoid.
+    pub opacity_logits: Vec<f32>,
+    /// SH coefficients, `[gaussian][coefficient][channel]`.
+    pub sh: Vec<f32>,
+    /// Stored SH coefficients per channel (1, 4, 9 or 16).
+    pub sh_coeffs: usize,
+    /// Part logits, `[gaussian][part]`.
+    pub part_logits: Vec<f32>,
+    /// Parts per Gaussian (`n_screws + 1`).
+    pub n_parts: usize,
+}
+
+impl PartGaussians {
+    /// An empty set.
+    pub fn empty(sh_coeffs: usize, n_parts: usize) -> Self {
+        Self {
+            sh_coeffs,
+            n_parts,
+            ..Self::default()
+        }
+    }
+
+    /// Number of Gaussians.
+    pub fn len(&self) -> usize {
+        self.means.len()
+    }
+
+    /// Whether there are no Gaussians.
+    pub fn is_empty(&self) -> bool {
+        self.means.is_empty()
+    }
+
+    /// Number of screws the part logits refer to.
+    pub fn n_screws(&self) -> usize {
+        self.n_parts.saturating_sub(1)
+    }
+
+    /// Appends one Gaussian; `sh` holds `sh_coeffs * 3` values and
+    /// `part_logits` `n_parts` values.
+    pub fn push(
+        &mut self,
+        mean: [f32; 3],
+        quat: [f32; 4],
+        log_scale: [f32; 3],
+        opacity_logit: f32,
+        sh: &[f32],
+        part_logits: &[f32],
+    ) {
+        assert_eq!(sh.len(), self.sh_coeffs * 3, "SH coefficient count");
+        assert_eq!(part_logits.len(), self.n_parts, "part logit count");
+        self.means.push(mean);
+        self.quats.push(quat);
+        self.log_scales.push(log_scale);
+        self.opacity_logits.push(opacity_logit);
+        self.sh.extend_from_slice(sh);
+        self.part_logits.extend_from_slice(part_logits);
+    }
+
+    /// Part logits of Gaussian `i`.
+    pub fn logits(&self, i: usize) -> &[f32] {
+        &self.part_logits[i * self.n_parts..(i + 1) * self.n_parts]
+    }
+
+    /// Part probabilities `m_i = softmax(logits_i)`.
+    pub fn part_probs(&self, i: usize) -> Vec<f32> {
+        let mut out = vec![0.0; self.n_parts];
+        softmax_into(self.logits(i), &mut out);
+        out
+    }
+
+    /// Opacity `sigmoid(logit)` of Gaussian `i`.
+    pub fn opacity(&self, i: usize) -> f32 {
+        sigmoid_f32(self.opacity_logits[i])
+    }
+
+    /// Resets every part distribution to uniform (the periodic
+    /// re-initialisation of the paper).
+    pub fn reset_part_logits(&mut self) {
+        self.part_logits.fill(0.0);
+    }
+
+    /// Random initialisation of the official code: `n` Gaussians with
+    /// positions uniform in `[-0.5, 0.5]^3`; see [`Self::init_random_in`].
+    pub fn init_random<R: Rng + ?Sized>(
+        n: usize,
+        rng: &mut R,
+        sh_coeffs: usize,
+        n_parts: usize,
+    ) -> Self {
+        Self::init_random_in(n, 0.5, rng, sh_coeffs, n_parts)
+    }
+
+    /// Random initialisation with positions uniform in
+    /// `[-half_extent, half_extent]^3`, as 3DGS initialises synthetic scenes:
+    /// opacity 0.1, isotropic scales from the nearest-neighbour distances
+    /// ([`nearest_neighbour_log_scales`]), identity rotations, SH DC uniform
+    /// in `[0, 1/255)` (3DGS's near-grey random colours), higher SH bands 0
+    /// and uniform part probabilities (logits 0).
+    pub fn init_random_in<R: Rng + ?Sized>(
+        n: usize,
+        half_extent: f32,
+        rng: &mut R,
+        sh_coeffs: usize,
+        n_parts: usize,
+    ) -> Self {
+        assert!(n_parts >= 1, "at least the base part is needed");
+        let e = half_extent;
+        let means: Vec<[f32; 3]> = (0..n)
+            .map(|_| [0, 1, 2].map(|_| rng.random_range(-e..=e)))
+            .collect();
+        let log_scales = nearest_neighbour_log_scales(&means)
+            .into_iter()
+            .map(|s| [s; 3])
+            .collect();
+        let mut sh = vec![0.0f32; n * sh_coeffs * 3];
+        for dc in sh.chunks_exact_mut(sh_coeffs * 3) {
+            for c in &mut dc[..3] {
+                *c = rng.random_range(0.0..1.0 / 255.0);
+            }
+        }
+        Self {
+            means,
+            quats: vec![[1.0, 0.0, 0.0, 0.0]; n],
+            log_scales,
+            opacity_logits: vec![(0.1f32 / 0.9).ln(); n],
+            sh,
+            sh_coeffs,
+            part_logits: vec![0.0; n * n_parts],
+            n_parts,
+        }
+    }
+
+    /// Checks shapes and finiteness.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let n = self.len();
+        let len = |tensor, expected, got| {
+            if expected == got {
+                Ok(())
+            } else {
+                Err(ModelError::LengthMismatch {
+                    tensor,
+                    expected,
+                    got,
+                })
+            }
+        };
+        len("quats", n, self.quats.len())?;
+        len("log_scales", n, self.log_scales.len())?;
+        len("opacity_logits", n, self.opacity_logits.len())?;
+        if ![1, 4, 9, 16].contains(&self.sh_coeffs) {
+            return Err(ModelError::InvalidSh(format!(
+                "sh_coeffs must be 1, 4, 9 or 16, not {}",
+                self.sh_coeffs
+            )));
+        }
+        len("sh", n * self.sh_coeffs * 3, self.sh.len())?;
+        if self.n_parts == 0 {
+            return Err(ModelError::PartCount {
+                n_parts: 0,
+                expected: 0,
+                got: 0,
+            });
+        }
+        len("part_logits", n * self.n_parts, self.part_logits.len())?;
+        let bad = |tensor, per: usize, idx: Option<usize>| match idx {
+            Some(i) => Err(ModelError::NonFinite {
+                tensor,
+                index: i / per,
+            }),
+            None => Ok(()),
+        };
+        bad(
+            "means",
+            3,
+            self.means
+                .as_flattened()
+                .iter()
+                .position(|x| !x.is_finite()),
+        )?;
+        bad(
+            "quats",
+            4,
+            self.quats
+                .as_flattened()
+                .iter()
+                .position(|x| !x.is_finite()),
+        )?;
+        bad(
+            "log_scales",
+            3,
+            self.log_scales
+                .as_flattened()
+                .iter()
+                .position(|x| !x.is_finite()),
+        )?;
+        bad(
+            "opacity_logits",
+            1,
+            self.opacity_logits.iter().position(|x| !x.is_finite()),
+        )?;
+        bad(
+            "sh",
+            self.sh_coeffs * 3,
+            self.sh.iter().position(|x| !x.is_finite()),
+        )?;
+        bad(
+            "part_logits",
+            self.n_parts,
+            self.part_logits.iter().position(|x| !x.is_finite()),
+        )
+    }
+}
+
+/// Numerically stable softmax of `logits` into `out`.
+pub(crate) fn softmax_into(logits: &[f32], out: &mut [f32]) {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut sum = 0.0;
+    for (o, &l) in out.iter_mut().zip(logits) {
+        *o = (l - max).exp();
+        sum += *o;
+    }
+    let inv = 1.0 / sum;
+    for o in out.iter_mut() {
+        *o *= inv;
+    }
+}
+
+/// One screw primitive `A_j = (S_j, gamma_j)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ScrewPrimitive {
+    /// Revolute or prismatic.
+    pub kind: ScrewKind,
+    /// Raw angular part (unit after [`Screws::normalize`]; 0 for prismatic).
+    pub w: [f64; 3],
+    /// Raw linear part (`-w x q` for revolute, unit for prismatic, after
+    /// [`Screws::normalize`]).
+    pub v: [f64; 3],
+    /// Confidence before the sigmoid.
+    pub gamma_logit: f32,
+    /// Confidence fixed at 1 and not optimised (the ScrewSpawn ablation);
+    /// such a screw is also left out of the parsimony term.
+    pub fixed_confidence: bool,
+}
+
+impl ScrewPrimitive {
+    /// A learnable primitive from a screw, with confidence `gamma` in (0, 1).
+    pub fn new(screw: Screw, gamma: f32) -> Self {
+        let g = gamma.clamp(1e-6, 1.0 - 1e-6);
+        Self {
+            kind: screw.kind,
+            w: screw.w.to_array(),
+            v: screw.v.to_array(),
+            gamma_logit: (g / (1.0 - g)).ln(),
+            fixed_confidence: false,
+        }
+    }
+
+    /// A primitive whose confidence is fixed at 1 (ScrewSpawn).
+    pub fn fixed(screw: Screw) -> Self {
+        Self {
+            fixed_confidence: true,
+            gamma_logit: 0.0,
+            ..Self::new(screw, 0.5)
+        }
+    }
+
+    /// The screw axis with the raw parameters.
+    pub fn screw(&self) -> Screw {
+        Screw {
+            kind: self.kind,
+            w: DVec3::from_array(self.w),
+            v: DVec3::from_array(self.v),
+        }
+    }
+
+    /// Confidence `gamma = sigmoid(gamma_logit)`, or 1 when fixed.
+    pub fn gamma(&self) -> f32 {
+        if self.fixed_confidence {
+            1.0
+        } else {
+            sigmoid_f32(self.gamma_logit)
+        }
+    }
+
+    /// `d gamma / d gamma_logit` (0 when fixed).
+    pub fn gamma_derivative(&self) -> f32 {
+        if self.fixed_confidence {
+            0.0
+        } else {
+            let g = sigmoid_f32(self.gamma_logit);
+            g * (1.0 - g)
+        }
+    }
+}
+
+/// The screw primitives of a model.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Screws {
+    /// One entry per screw; screw `j` moves part `j + 1`.
+    pub items: Vec<ScrewPrimitive>,
+}
+
+impl Screws {
+    /// Random initialisation of the paper (Appendix B.2): `n_revolute`
+    /// revolute then `n_prismatic` prismatic screws. For each, `[x, q]` is
+    /// drawn uniformly from `[-0.5, 0.5]^6`; revolute `w = x/|x|`,
+    /// `v = -w x q`; prismatic `w = 0`, `v = q/|q|`; confidence 0.9.
+    pub fn init<R: Rng + ?Sized>(n_revolute: usize, n_prismatic: usize, rng: &mut R) -> Self {
+        let mut items = Vec::with_capacity(n_revolute + n_prismatic);
+        for j in 0..n_revolute + n_prismatic {
+            let mut draw = || DVec3::from_array([0, 1, 2].map(|_| rng.random_range(-0.5..=0.5)));
+            let x = draw();
+            let q = draw();
+            let screw = if j < n_revolute {
+                let w = x.try_normalize().unwrap_or(DVec3::Z);
+                Screw {
+                    kind: ScrewKind::Revolute,
+                    w,
+                    v: -w.cross(q),
+                }
+            } else {
+                Screw {
+                    kind: ScrewKind::Prismatic,
+                    w: DVec3::ZERO,
+                    v: q.try_normalize().unwrap_or(DVec3::Z),
+                }
+            };
+            items.push(ScrewPrimitive::new(screw, 0.9));
+        }
+        Self { items }
+    }
+
+    /// Number of screws.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether there are no screws.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Kind of every screw, in order.
+    pub fn kinds(&self) -> Vec<ScrewKind> {
+        self.items.iter().map(|s| s.kind).collect()
+    }
+
+    /// Screw `j` with its raw parameters.
+    pub fn screw(&self, j: usize) -> Screw {
+        self.items[j].screw()
+    }
+
+    /// Confidence of screw `j`.
+    pub fn gamma(&self, j: usize) -> f32 {
+        self.items[j].gamma()
+    }
+
+    /// Projects every screw back onto its constraint set
+    /// ([`Screw::normalized`]); call after each optimiser step.
+    pub fn normalize(&mut self) {
+        for s in &mut self.items {
+            let n = s.screw().normalized();
+            s.w = n.w.to_array();
+            s.v = n.v.to_array();
+        }
+    }
+
+    /// Sets every learnable confidence to at least `gamma` (the periodic
+    /// re-initialisation uses 0.9).
+    pub fn raise_confidence(&mut self, gamma: f32) {
+        let g = gamma.clamp(1e-6, 1.0 - 1e-6);
+        let logit = (g / (1.0 - g)).ln();
+        for s in &mut self.items {
+            s.gamma_logit = s.gamma_logit.max(logit);
+        }
+    }
+
+    /// Checks finiteness.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        for (j, s) in self.items.iter().enumerate() {
+            if !(s.w.iter().chain(&s.v).all(|x| x.is_finite()) && s.gamma_logit.is_finite()) {
+                return Err(ModelError::NonFinite {
+                    tensor: "screws",
+                    index: j,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Joint angles `theta_kj`, stored raw `[config][screw]` and bounded through
+/// a scaled sigmoid ([`bounded_angle`]) as in the official code.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct JointAngles {
+    /// Raw values, `[config][screw]`.
+    pub raw: Vec<f32>,
+    kinds: Vec<ScrewKind>,
+    n_configs: usize,
+}
+
+impl JointAngles {
+    /// All angles 0 (raw 0) for `n_configs` configurations of screws of the
+    /// given kinds.
+    pub fn new(n_configs: usize, kinds: &[ScrewKind]) -> Self {
+        Self {
+            raw: vec![0.0; n_configs * kinds.len()],
+            kinds: kinds.to_vec(),
+            n_configs,
+        }
+    }
+
+    /// All angles 0 for the screws of `screws`.
+    pub fn for_screws(n_configs: usize, screws: &Screws) -> Self {
+        Self::new(n_configs, &screws.kinds())
+    }
+
+    /// Number of configurations.
+    pub fn n_configs(&self) -> usize {
+        self.n_configs
+    }
+
+    /// Number of screws.
+    pub fn n_screws(&self) -> usize {
+        self.kinds.len()
+    }
+
+    /// Kind of every screw, in order.
+    pub fn kinds(&self) -> &[ScrewKind] {
+        &self.kinds
+    }
+
+    fn index(&self, k: usize, j: usize) -> usize {
+        assert!(
+            k < self.n_configs && j < self.kinds.len(),
+            "angle ({k}, {j}) out of range"
+        );
+        k * self.kinds.len() + j
+    }
+
+    /// Raw value of angle `(k, j)`.
+    pub fn raw(&self, k: usize, j: usize) -> f32 {
+        self.raw[self.index(k, j)]
+    }
+
+    /// Angle of screw `j` in configuration `k` (radians or scene units).
+    pub fn angle(&self, k: usize, j: usize) -> f64 {
+        bounded_angle(self.kinds[j], self.raw(k, j))
+    }
+
+    /// `d angle(k, j) / d raw(k, j)`.
+    pub fn angle_derivative(&self, k: usize, j: usize) -> f64 {
+        bounded_angle_derivative(self.kinds[j], self.raw(k, j))
+    }
+
+    /// Sets angle `(k, j)` by inverting the bounded sigmoid; values outside
+    /// the open range are clamped just inside it.
+    pub fn set_angle(&mut self, k: usize, j: usize, value: f64) {
+        let h = half_range(self.kinds[j]);
+        // 1e-6 keeps the raw value finite (|x| < 14) and f32-representable.
+        let s = ((value + h) / (2.0 * h)).clamp(1e-6, 1.0 - 1e-6);
+        let i = self.index(k, j);
+        self.raw[i] = (s / (1.0 - s)).ln() as f32;
+    }
+
+    /// Checks that the angles belong to `screws` and are finite.
+    pub fn validate(&self, screws: &Screws) -> Result<(), ModelError> {
+        if self.kinds != screws.kinds() {
+            return Err(ModelError::AngleMismatch(format!(
+                "angles for {:?}, screws {:?}",
+                self.kinds,
+                screws.kinds()
+            )));
+        }
+        if self.raw.len() != self.n_configs * self.kinds.len() {
+            return Err(ModelError::LengthMismatch {
+                tensor: "joint angles",
+                expected: self.n_configs * self.kinds.len(),
+                got: self.raw.len(),
+            });
+        }
+        if let Some(i) = self.raw.iter().position(|x| !x.is_finite()) {
+            return Err(ModelError::NonFinite {
+                tensor: "joint angles",
+                index: i / self.kinds.len().max(1),
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn angles_start_at_zero_and_invert() {
+        let kinds = [ScrewKind::Revolute, ScrewKind::Prismatic];
+        let mut a = JointAngles::new(3, &kinds);
+        for k in 0..3 {
+            for j in 0..2 {
+                assert_eq!(a.angle(k, j), 0.0);
+            }
+        }
+        a.set_angle(1, 0, 0.7);
+        a.set_angle(2, 1, -0.21);
+        assert!((a.angle(1, 0) - 0.7).abs() < 1e-6);
+        assert!((a.angle(2, 1) + 0.21).abs() < 1e-6);
+        a.set_angle(0, 0, 5.0);
+        assert!(a.angle(0, 0) < 1.57 && a.angle(0, 0) > 1.569);
+        assert!(a.raw(0, 0).is_finite());
+        // Derivative against central differences.
+        for (k, j) in [(1, 0), (2, 1)] {
+            let h = 1e-3f32;
+            let mut p = a.clone();
+            let mut m = a.clone();
+            let i = k * 2 + j;
+            p.raw[i] += h;
+            m.raw[i] -= h;
+            let fd = (p.angle(k, j) - m.angle(k, j)) / (p.raw[i] - m.raw[i]) as f64;
+            assert!((fd - a.angle_derivative(k, j)).abs() < 1e-5);
+        }
+        let (lo, hi) = angle_bounds(ScrewKind::Prismatic);
+        assert_eq!((lo, hi), (-0.3, 0.3));
+    }
+
+    #[test]
+    fn screw_init_follows_the_paper() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let s = Screws::init(8, 8, &mut rng);
+        assert_eq!(s.len(), 16);
+        for (j, p) in s.items.iter().enumerate() {
+            let sc = p.screw();
+            assert!((p.gamma() - 0.9).abs() < 1e-6);
+            if j < 8 {
+                assert_eq!(p.kind, ScrewKind::Revolute);
+                assert!((sc.w.length() - 1.0).abs() < 1e-12);
+                assert!(sc.w.dot(sc.v).abs() < 1e-12);
+                // The axis passes within the sampling cube.
+                let q = sc.point_nearest(DVec3::ZERO);
+                assert!(q.length() <= 0.75f64.sqrt() + 1e-12);
+            } else {
+                assert_eq!(p.kind, ScrewKind::Prismatic);
+                assert_eq!(sc.w, DVec3::ZERO);
+                assert!((sc.v.length() - 1.0).abs() < 1e-12);
+            }
+        }
+        let mut t = s.clone();
+        t.normalize();
+        for (a, b) in s.items.iter().zip(&t.items) {
+            for i in 0..3 {
+                assert!((a.w[i] - b.w[i]).abs() < 1e-12 && (a.v[i] - b.v[i]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn gaussian_init() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let g = PartGaussians::init_random(2000, &mut rng, 16, 17);
+        g.validate().unwrap();
+        assert_eq!(g.len(), 2000);
+        assert!(g.means.iter().flatten().all(|x| x.abs() <= 0.5));
+        assert!((g.opacity(0) - 0.1).abs() < 1e-6);
+        let m = g.part_probs(5);
+        assert!(m.iter().all(|&p| (p - 1.0 / 17.0).abs() < 1e-7));
+        // 2000 points in a unit cube: neighbours about 0.06 apart.
+        let s = (g.log_scales.iter().map(|s| s[0]).sum::<f32>() / 2000.0).exp();
+        assert!(s > 0.03 && s < 0.12, "{s}");
+        assert!(g.sh.chunks(48).all(|c| c[3..].iter().all(|&x| x == 0.0)));
+    }
+
+    #[test]
+    fn fixed_confidence() {
+        let p = ScrewPrimitive::fixed(Screw::prismatic(DVec3::X));
+        assert_eq!(p.gamma(), 1.0);
+        assert_eq!(p.gamma_derivative(), 0.0);
+    }
+}
