@@ -3,7 +3,8 @@
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use screwsplat_data::{read_dataset, summary, write_dataset};
+use screwsplat_data::{Dataset, read_dataset, summary, write_dataset};
+use screwsplat_train::{FitOptions, RunReport, TrainConfig};
 use screwsplat_scene::builtin;
 use screwsplat_synth::{
     ConfigMode, ObjectSource, SynthOptions, contact_sheet, load_object, synthesize,
@@ -43,6 +44,25 @@ enum Command {
     },
     /// List the built-in objects.
     Objects,
+    /// Recover parts and joints from a dataset (ScrewSplat optimisation).
+    Fit(FitArgs),
+}
+
+#[derive(clap::Args)]
+struct FitArgs {
+    /// Dataset folder (any layout `info` reads) with at least two configurations.
+    dataset: PathBuf,
+    /// Run folder: model, checkpoints, report.json, curves.
+    #[arg(long)]
+    out: PathBuf,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Start over even if --out already holds a run.
+    #[arg(long)]
+    force: bool,
+    #[command(flatten)]
+    train: TrainConfig,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -121,6 +141,12 @@ fn run(cli: Cli) -> Result<()> {
         Command::Info { dataset } => {
             let ds = read_dataset(&dataset)?;
             print!("{}", summary(&ds));
+            Ok(())
+        }
+        Command::Fit(a) => {
+            let ds = read_dataset(&a.dataset)?;
+            let rep = fit_dataset(&ds, &a.dataset, &a.out, a.train.clone(), a.resume, a.force, cli.quiet)?;
+            print_joints(&rep, &ds);
             Ok(())
         }
         Command::Objects => {
@@ -232,4 +258,123 @@ fn demo(out: &Path, quiet: bool) -> Result<()> {
         dir.join("contact_sheet.png").display()
     );
     Ok(())
+}
+
+fn fit_dataset(
+    ds: &Dataset,
+    path: &Path,
+    out: &Path,
+    config: TrainConfig,
+    resume: bool,
+    force: bool,
+    quiet: bool,
+) -> Result<RunReport> {
+    let total = config.resolved().iterations;
+    let pb = if quiet {
+        ProgressBar::hidden()
+    } else {
+        let pb = ProgressBar::new(total);
+        pb.set_style(
+            ProgressStyle::with_template(
+                "fit [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        pb
+    };
+    let opts = FitOptions {
+        config,
+        run_dir: out.to_path_buf(),
+        resume,
+        force,
+        dataset_path: path.display().to_string(),
+        stop_after: None,
+    };
+    let rep = screwsplat_train::fit(ds, &opts, &mut |s| {
+        pb.set_position(s.step);
+        if s.step % 10 == 0 {
+            pb.set_message(format!(
+                "loss {:.4} psnr {:.1} G {} screws [{}]",
+                s.loss, s.psnr, s.gaussians, s.confident
+            ));
+        }
+    })?;
+    pb.finish_and_clear();
+    Ok(rep)
+}
+
+/// Prints recovered joints, and beside them the ground truth when the
+/// dataset has it.
+fn print_joints(rep: &RunReport, ds: &Dataset) {
+    use screwsplat_eval::{JointLine, match_joints, value_error};
+    use screwsplat_math::glam::DVec3;
+    println!(
+        "fit: {} steps in {:.0} s, {} Gaussians, training PSNR {:.2} dB, peak memory {:.0} MiB",
+        rep.iterations, rep.seconds, rep.gaussians, rep.train_psnr, rep.peak_memory_mib
+    );
+    println!("recovered joints: {}", rep.joints.len());
+    for (i, j) in rep.joints.iter().enumerate() {
+        println!(
+            "  [{i}] {:9} axis [{:7.4} {:7.4} {:7.4}] origin [{:7.4} {:7.4} {:7.4}] confidence {:.3}",
+            j.kind, j.axis[0], j.axis[1], j.axis[2], j.origin[0], j.origin[1], j.origin[2], j.confidence
+        );
+        let vals: Vec<String> = j
+            .angles
+            .iter()
+            .map(|a| if j.kind == "revolute" { format!("{:.2} deg", a.to_degrees()) } else { format!("{a:.4}") })
+            .collect();
+        println!("      values: {}", vals.join(", "));
+    }
+    let Some(gt) = &ds.ground_truth else { return };
+    let truth: Vec<JointLine> = gt
+        .joints
+        .iter()
+        .map(|g| JointLine {
+            revolute: g.kind == screwsplat_data::JointType::Revolute,
+            axis: g.axis,
+            point: g.point,
+        })
+        .collect();
+    let rec: Vec<JointLine> = rep
+        .joints
+        .iter()
+        .map(|j| JointLine {
+            revolute: j.kind == "revolute",
+            axis: DVec3::from_array(j.axis),
+            point: DVec3::from_array(j.origin),
+        })
+        .collect();
+    println!("ground truth: {} joint(s)", truth.len());
+    for m in match_joints(&truth, &rec) {
+        let g = &gt.joints[m.truth];
+        match m.recovered {
+            None => println!("  {} ({}): NOT RECOVERED", g.name, g.kind.as_str()),
+            Some(r) => {
+                let j = &rep.joints[r];
+                let sign = DVec3::from_array(j.axis).dot(g.axis).signum();
+                let ve = value_error(&j.angles, &g.values, sign);
+                let (ve_s, pos) = if g.kind == screwsplat_data::JointType::Revolute {
+                    (
+                        format!("{:.2} deg", ve.to_degrees()),
+                        m.position_error.map(|p| format!(", position error {:.1} mm", p * 1000.0)).unwrap_or_default(),
+                    )
+                } else {
+                    (format!("{:.1} mm", ve * 1000.0), String::new())
+                };
+                println!(
+                    "  {} ({}) -> [{r}] {}{}: axis error {:.2} deg{pos}, value error {ve_s}",
+                    g.name,
+                    g.kind.as_str(),
+                    j.kind,
+                    if m.type_correct { "" } else { " (WRONG TYPE)" },
+                    m.angle_error_deg,
+                );
+            }
+        }
+    }
+    let extra = rep.joints.len().saturating_sub(truth.len());
+    if extra > 0 {
+        println!("  {extra} extra joint(s) recovered");
+    }
 }

@@ -195,7 +195,7 @@ mod tests {
         for n in 1..40 {
             coef *= theta / n as f64;
             t += kn * s.v * coef;
-            kn = kn * k;
+            kn *= k;
             r += kn * coef;
         }
         Rigid::new(r, t)

@@ -39,4 +39,31 @@ pub enum ModelError {
     /// The SH layout is invalid.
     #[error("invalid spherical harmonics: {0}")]
     InvalidSh(String),
+    /// A model file could not be read or written.
+    #[error("{}: {message}", .path.display())]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What kind of I/O failure it was.
+        kind: std::io::ErrorKind,
+        /// What was being done and why it failed.
+        message: String,
+    },
+    /// A model file is not in the expected format.
+    #[error("{}: {message}", .path.display())]
+    Format {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A model file holds, or would hold, inconsistent parameters.
+    #[error("{}: {error}", .path.display())]
+    InvalidModel {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The consistency check that failed (part of this message, so not
+        /// reported again as a source).
+        error: Box<ModelError>,
+    },
 }

@@ -18,12 +18,16 @@
 #![warn(missing_docs)]
 
 mod error;
+mod io;
 mod knn;
+mod model;
 mod params;
 mod replicate;
 
 pub use error::ModelError;
+pub use io::{MODEL_FORMAT_VERSION, MODEL_MAGIC, load_model, save_model};
 pub use knn::nearest_neighbour_log_scales;
+pub use model::{Model, PruneReport};
 pub use params::{
     JointAngles, PartGaussians, ScrewPrimitive, Screws, angle_bounds, bounded_angle,
     bounded_angle_derivative, sigmoid,

@@ -81,8 +81,6 @@ fn measure(g: &Gaussians, cam: &Camera, runs: usize) -> Timing {
         let t0 = Instant::now();
         let fwd = CpuBackend.forward(g, cam, &cfg).unwrap();
         let t1 = Instant::now();
-        let ph = screwsplat_render::phases();
-        if std::env::var("PROF").is_ok() { let v: Vec<String> = ph.windows(2).map(|w| format!("{} {:.1}", w[1].0, (w[1].1 - w[0].1).as_secs_f64()*1e3)).collect(); eprintln!("{}", v.join(" | ")); }
         let (loss, grad) = loss_and_grad(&fwd.images.rgb, &target, w, h, 0.2).unwrap();
         let t2 = Instant::now();
         let image_grads = ImageGrads {

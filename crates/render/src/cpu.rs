@@ -63,46 +63,60 @@ impl RasterBackend for CpuBackend {
     }
 }
 
-thread_local! { pub static PH: std::cell::RefCell<Vec<(&'static str, std::time::Instant)>> = const { std::cell::RefCell::new(Vec::new()) }; }
-/// x
-pub fn phases() -> Vec<(&'static str, std::time::Instant)> { PH.with(|p| std::mem::take(&mut *p.borrow_mut())) }
 fn forward(
     g: &Gaussians,
     camera: &Camera,
     cfg: &RasterConfig,
 ) -> Result<Rendered<CpuState>, RenderError> {
-    PH.with(|p| p.borrow_mut().push(("start", std::time::Instant::now())));
-    g.validate()?;
+    g.validate_except_sh()?;
     cfg.validate()?;
     let cam = CamF32::new(camera)?;
     let n = g.len();
     let (w, h) = (cam.width as usize, cam.height as usize);
-    PH.with(|p| p.borrow_mut().push(("validate", std::time::Instant::now())));
 
     // Project every Gaussian and count its tiles.
     let mut splats = vec![Splat::default(); n];
     let mut radii = vec![0u32; n];
     let mut ntile = vec![0u32; n + 1];
-    let culled_huge_scale: usize = splats
-        .par_iter_mut()
-        .zip(radii.par_iter_mut())
-        .zip(ntile[..n].par_iter_mut())
+    const CHUNK: usize = 1024;
+    let stride = g.sh_coeffs * 3;
+    // Culls with huge scales, and the first Gaussian with a non-finite SH
+    // coefficient, per chunk.
+    let (culled_huge_scale, bad_sh) = splats
+        .par_chunks_mut(CHUNK)
+        .zip(radii.par_chunks_mut(CHUNK))
+        .zip(ntile[..n].par_chunks_mut(CHUNK))
         .enumerate()
-        .with_min_len(1024)
-        .map(
-            |(i, ((s, r), nt))| match project::project(g, i, &cam, cfg) {
-                Ok((splat, radius)) => {
-                    *s = splat;
-                    *r = radius;
-                    *nt = raster::tile_rect(&splat).1;
-                    0
+        .map(|(c, ((s, r), nt))| {
+            project::with_avx2(|| {
+                let mut huge = 0;
+                let mut bad = usize::MAX;
+                for (j, ((s, r), nt)) in s.iter_mut().zip(r).zip(nt).enumerate() {
+                    let i = c * CHUNK + j;
+                    let row = &g.sh[i * stride..(i + 1) * stride];
+                    if !row.iter().fold(true, |a, v| a & v.is_finite()) {
+                        bad = bad.min(i);
+                    }
+                    match project::project(g, i, &cam, cfg) {
+                        Ok((splat, radius)) => {
+                            *s = splat;
+                            *r = radius;
+                            *nt = raster::tile_rect(&splat).1;
+                        }
+                        Err(Cull::HugeScale) => huge += 1,
+                        Err(Cull::Invisible) => {}
+                    }
                 }
-                Err(Cull::HugeScale) => 1,
-                Err(Cull::Invisible) => 0,
-            },
-        )
-        .sum();
-    PH.with(|p| p.borrow_mut().push(("project", std::time::Instant::now())));
+                (huge, bad)
+            })
+        })
+        .reduce(|| (0, usize::MAX), |a, b| (a.0 + b.0, a.1.min(b.1)));
+    if bad_sh != usize::MAX {
+        return Err(RenderError::NonFinite {
+            tensor: "sh",
+            index: bad_sh,
+        });
+    }
     // Pair slots in Gaussian order (exclusive prefix sum).
     let mut acc = 0u32;
     for c in ntile.iter_mut() {
@@ -126,12 +140,10 @@ fn forward(
             }
         })
         .collect();
-    PH.with(|p| p.borrow_mut().push(("collect", std::time::Instant::now())));
     sorted.par_sort_unstable_by_key(|it| it.key);
     let visible = sorted.len();
     let bin = raster::bin(&sorted, pair_start, cam.width, cam.height);
     drop(sorted);
-    PH.with(|p| p.borrow_mut().push(("bin", std::time::Instant::now())));
     let ntiles = bin.tiles_x * bin.tiles_y;
     let nl = g.labels.as_ref().map_or(0, |l| l.count);
     let splat_labels = g.labels.as_ref().map(|l| &l.ids[..]);
@@ -180,7 +192,6 @@ fn forward(
         })
         .sum();
 
-    PH.with(|p| p.borrow_mut().push(("tiles", std::time::Instant::now())));
     // Tile-major to row-major, adding the background.
     let bg = cfg.background;
     let tiles_x = bin.tiles_x;
@@ -218,7 +229,6 @@ fn forward(
         out
     });
 
-    PH.with(|p| p.borrow_mut().push(("untile", std::time::Instant::now())));
     let stats = RenderStats {
         visible,
         culled_huge_scale,
@@ -354,44 +364,49 @@ fn backward(
     // Every value of `out` is overwritten below, so no clearing.
     out.resize(n, g.sh_coeffs);
     let stride = g.sh_coeffs * 3;
+    const CHUNK: usize = 512;
     (
-        out.means.par_iter_mut(),
-        out.quats.par_iter_mut(),
-        out.log_scales.par_iter_mut(),
-        out.opacity_logits.par_iter_mut(),
-        out.opacity_scale.par_iter_mut(),
-        out.sh.par_chunks_mut(stride),
-        out.mean2d.par_iter_mut(),
-        out.grad2d_norm.par_iter_mut(),
+        out.means.par_chunks_mut(CHUNK),
+        out.quats.par_chunks_mut(CHUNK),
+        out.log_scales.par_chunks_mut(CHUNK),
+        out.opacity_logits.par_chunks_mut(CHUNK),
+        out.opacity_scale.par_chunks_mut(CHUNK),
+        out.sh.par_chunks_mut(stride * CHUNK),
+        out.mean2d.par_chunks_mut(CHUNK),
+        out.grad2d_norm.par_chunks_mut(CHUNK),
     )
         .into_par_iter()
         .enumerate()
-        .with_min_len(512)
         .for_each(
-            |(i, (mean, quat, log_scale, logit, opacity_scale, sh, mean2d, grad2d_norm))| {
-                let (a, b) = (bin.pair_start[i] as usize, bin.pair_start[i + 1] as usize);
-                let out = GaussGrad {
-                    mean,
-                    quat,
-                    log_scale,
-                    logit,
-                    opacity_scale,
-                    sh,
-                    mean2d,
-                    grad2d_norm,
-                };
-                if a == b {
-                    out.clear();
-                    return;
-                }
-                // Sum this Gaussian's records in a fixed (tile) order.
-                let mut v = [0.0f32; G2D];
-                for r in &records[a..b] {
-                    for k in 0..G2D {
-                        v[k] += f32::from_bits(r[k].load(Ordering::Relaxed));
+            |(c, (means, quats, log_scales, logits, scales, shs, mean2ds, norms))| {
+                project::with_avx2(|| {
+                    for j in 0..means.len() {
+                        let i = c * CHUNK + j;
+                        let out = GaussGrad {
+                            mean: &mut means[j],
+                            quat: &mut quats[j],
+                            log_scale: &mut log_scales[j],
+                            logit: &mut logits[j],
+                            opacity_scale: &mut scales[j],
+                            sh: &mut shs[j * stride..(j + 1) * stride],
+                            mean2d: &mut mean2ds[j],
+                            grad2d_norm: &mut norms[j],
+                        };
+                        let (a, b) = (bin.pair_start[i] as usize, bin.pair_start[i + 1] as usize);
+                        if a == b {
+                            out.clear();
+                            continue;
+                        }
+                        // Sum this Gaussian's records in a fixed (tile) order.
+                        let mut v = [0.0f32; G2D];
+                        for r in &records[a..b] {
+                            for k in 0..G2D {
+                                v[k] += f32::from_bits(r[k].load(Ordering::Relaxed));
+                            }
+                        }
+                        project::backward(g, i, &cam, cfg, &v, out);
                     }
-                }
-                project::backward(g, i, &cam, cfg, &v, out);
+                })
             },
         );
     Ok(())

@@ -35,7 +35,8 @@ impl MulAdd for Unfused {
 
 /// `exp(x)`, with `x` clamped to `[-60, 88]`: below -60 the result stays at
 /// `exp(-60)` (9e-27), so products of it with alphas and transmittances
-/// never become subnormal (which is slow), at no visible cost.
+/// never become subnormal (which is slow), at no visible cost; above 88 it
+/// saturates near `f32::MAX` instead of overflowing.
 #[inline(always)]
 pub(crate) fn fast_exp<F: MulAdd>(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;

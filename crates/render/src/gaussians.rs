@@ -97,9 +97,9 @@ impl Gaussians {
         self.sh.extend_from_slice(sh);
     }
 
-    /// Checks shapes and finiteness in one cheap pass. Errors name the tensor
-    /// and the first bad Gaussian.
-    pub fn validate(&self) -> Result<(), RenderError> {
+    /// [`Gaussians::validate`] without the SH finiteness scan (the forward
+    /// pass does that while it reads the coefficients anyway).
+    pub(crate) fn validate_except_sh(&self) -> Result<(), RenderError> {
         let n = self.len();
         let len = |tensor, got| {
             if got == n {
@@ -154,13 +154,6 @@ impl Gaussians {
             "opacity_logits",
             first_bad(&self.opacity_logits, |x| x.is_finite()),
         )?;
-        let stride = self.sh_coeffs * 3;
-        if let Some(i) = first_bad(&self.sh, |x| x.is_finite()) {
-            return Err(RenderError::NonFinite {
-                tensor: "sh",
-                index: i / stride,
-            });
-        }
         if let Some(index) = first_bad(&self.quats, |q| {
             q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] > 1e-20
         }) {
@@ -195,6 +188,21 @@ impl Gaussians {
         }
         Ok(())
     }
+
+    /// Checks shapes and finiteness in one cheap pass. Errors name the tensor
+    /// and the first bad Gaussian; tensors are checked in field order, with
+    /// the SH coefficients last.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        self.validate_except_sh()?;
+        let stride = self.sh_coeffs * 3;
+        match first_bad(&self.sh, |x| x.is_finite()) {
+            Some(i) => Err(RenderError::NonFinite {
+                tensor: "sh",
+                index: i / stride,
+            }),
+            None => Ok(()),
+        }
+    }
 }
 
 /// First index failing `ok`, searched in parallel (the check runs on every
@@ -203,7 +211,10 @@ fn first_bad<T: Sync>(v: &[T], ok: impl Fn(&T) -> bool + Sync + Send) -> Option<
     // Whole chunks in parallel (per-item parallel search is slow), then the
     // exact index within the first bad chunk.
     const CHUNK: usize = 1 << 14;
-    let c = v.par_chunks(CHUNK).position_first(|c| !c.iter().all(&ok))?;
+    // A fold without early exit vectorises; bad values are the rare case.
+    let c = v
+        .par_chunks(CHUNK)
+        .position_first(|c| !c.iter().fold(true, |a, x| a & ok(x)))?;
     let start = c * CHUNK;
     v[start..].iter().position(|x| !ok(x)).map(|i| start + i)
 }

@@ -6,7 +6,7 @@
 //! `C2 = 0.03^2`, and the mean of the SSIM map over channels and pixels.
 //! L1 is the mean absolute difference. Images are `[y][x][channel]` RGB.
 //!
-//! Gradient: with `s = f(mu_x, E[x^2], E[xy])` per pixel, dSSIM/dx is
+//! Gradient: with `s = f(E[x], E[x^2], E[xy])` per pixel, dSSIM/dx is
 //! `K(ds/dmu) + 2 x K(ds/dE[x^2]) + y K(ds/dE[xy])` divided by the value
 //! count, where `K` is the same (symmetric, zero-padded) filter, so the
 //! whole loss costs eight separable filterings per channel.
@@ -80,7 +80,18 @@ fn window<T: Real>() -> [T; SSIM_WINDOW] {
     raw.map(|v| T::of(v / sum))
 }
 
+/// `out += k * src`. A separate function so that the slices' no-alias
+/// guarantee survives inlining and the loop vectorises without run-time
+/// overlap checks.
+#[inline(always)]
+fn axpy<T: Real>(out: &mut [T], src: &[T], k: T) {
+    for (o, &p) in out.iter_mut().zip(src) {
+        *o = *o + k * p;
+    }
+}
+
 /// Zero-padded separable "same" filtering of a `w x h` plane.
+#[inline(always)]
 fn filter<T: Real>(
     src: &[T],
     w: usize,
@@ -96,27 +107,18 @@ fn filter<T: Real>(
     tmp.resize(w * h, zero);
     pad.clear();
     pad.resize(w + 2 * r, zero);
-    for y in 0..h {
-        pad[r..r + w].copy_from_slice(&src[y * w..(y + 1) * w]);
-        let row = &mut tmp[y * w..(y + 1) * w];
+    for (row, s) in tmp.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
+        pad[r..r + w].copy_from_slice(s);
         for (j, &kj) in k.iter().enumerate() {
-            for (o, &p) in row.iter_mut().zip(&pad[j..j + w]) {
-                *o = *o + kj * p;
-            }
+            axpy(row, &pad[j..j + w], kj);
         }
     }
     out.fill(zero);
-    for y in 0..h {
-        let row = &mut out[y * w..(y + 1) * w];
-        for (j, &kj) in k.iter().enumerate() {
-            let sy = y as isize + j as isize - r as isize;
-            if sy < 0 || sy >= h as isize {
-                continue;
-            }
-            let sy = sy as usize;
-            for (o, &p) in row.iter_mut().zip(&tmp[sy * w..(sy + 1) * w]) {
-                *o = *o + kj * p;
-            }
+    for (y, row) in out.chunks_exact_mut(w).enumerate() {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r + 1).min(h);
+        for sy in lo..hi {
+            axpy(row, &tmp[sy * w..(sy + 1) * w], k[sy + r - y]);
         }
     }
 }
@@ -145,63 +147,197 @@ fn planes<T: Real>(img: &[T], w: usize, h: usize) -> [Vec<T>; 3] {
     std::array::from_fn(|c| (0..w * h).map(|i| img[i * 3 + c]).collect())
 }
 
-/// Mean SSIM and, when `grad` is set, dSSIM/d(render) for one channel.
-fn ssim_channel<T: Real>(x: &[T], y: &[T], w: usize, h: usize, grad: Option<&mut [T]>) -> T {
-    let n = w * h;
+/// Whether the AVX2 builds of the loops below can run.
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+#[inline(always)]
+fn filtered_impl<T: Real>(src: &[T], w: usize, h: usize) -> Vec<T> {
+    let mut out = vec![T::of(0.0); w * h];
     let (mut tmp, mut pad) = (Vec::new(), Vec::new());
-    let mut f = |src: &[T]| {
-        let mut o = vec![T::of(0.0); n];
-        filter(src, w, h, &mut o, &mut tmp, &mut pad);
-        o
-    };
-    let sq = |a: &[T], b: &[T]| a.iter().zip(b).map(|(&p, &q)| p * q).collect::<Vec<T>>();
-    let mu1 = f(x);
-    let mu2 = f(y);
-    let m11 = f(&sq(x, x));
-    let m22 = f(&sq(y, y));
-    let m12 = f(&sq(x, y));
-    let (c1, c2) = (T::of(SSIM_C1), T::of(SSIM_C2));
+    filter(src, w, h, &mut out, &mut tmp, &mut pad);
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn filtered_avx2<T: Real>(src: &[T], w: usize, h: usize) -> Vec<T> {
+    filtered_impl(src, w, h)
+}
+
+/// Filters one plane (a job of the parallel stages), with AVX2 where the
+/// CPU has it.
+fn filtered<T: Real>(src: &[T], w: usize, h: usize) -> Vec<T> {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the required CPU features were detected.
+        return unsafe { filtered_avx2(src, w, h) };
+    }
+    filtered_impl(src, w, h)
+}
+
+/// Sum of the SSIM map over all channels and pixels and, with `with_grad`,
+/// d(sum)/d(render) as three planes. The 15 forward and 9 backward
+/// filterings run as independent parallel jobs; row sums are added in a
+/// fixed order, so the result does not depend on the thread count.
+fn ssim_sum<T: Real>(
+    xs: &[Vec<T>; 3],
+    ys: &[Vec<T>; 3],
+    w: usize,
+    h: usize,
+    with_grad: bool,
+) -> (T, Option<[Vec<T>; 3]>) {
+    let n = w * h;
+    // Per channel: E[x], E[y], E[x^2], E[y^2], E[xy].
+    let maps: Vec<Vec<T>> = (0..15)
+        .into_par_iter()
+        .map(|job| {
+            let (c, kind) = (job / 5, job % 5);
+            let (x, y) = (&xs[c], &ys[c]);
+            let prod = |a: &[T], b: &[T]| a.iter().zip(b).map(|(&p, &q)| p * q).collect::<Vec<T>>();
+            match kind {
+                0 => filtered(x, w, h),
+                1 => filtered(y, w, h),
+                2 => filtered(&prod(x, x), w, h),
+                3 => filtered(&prod(y, y), w, h),
+                _ => filtered(&prod(x, y), w, h),
+            }
+        })
+        .collect();
     let two = T::of(2.0);
-    let mut total = T::of(0.0);
-    let want_grad = grad.is_some();
-    let (mut g_mu, mut g_11, mut g_12) = if want_grad {
-        (
-            vec![T::of(0.0); n],
-            vec![T::of(0.0); n],
-            vec![T::of(0.0); n],
-        )
+    let zero = T::of(0.0);
+    // Gradient coefficients per pixel: ds/dE[x], ds/dE[x^2], ds/dE[xy].
+    let len = if with_grad { 3 * n } else { 0 };
+    let (mut g_mu, mut g_11, mut g_12) = (vec![zero; len], vec![zero; len], vec![zero; len]);
+    let row_sums: Vec<T> = if with_grad {
+        g_mu.par_chunks_mut(w)
+            .zip(g_11.par_chunks_mut(w))
+            .zip(g_12.par_chunks_mut(w))
+            .enumerate()
+            .map(|(r, ((gm, g1), g2))| ssim_row(&maps, r / h, (r % h) * w, w, Some((gm, g1, g2))))
+            .collect()
     } else {
-        (Vec::new(), Vec::new(), Vec::new())
+        (0..3 * h)
+            .into_par_iter()
+            .map(|r| ssim_row(&maps, r / h, (r % h) * w, w, None))
+            .collect()
     };
-    for i in 0..n {
-        let (u1, u2) = (mu1[i], mu2[i]);
-        let s1 = m11[i] - u1 * u1;
-        let s2 = m22[i] - u2 * u2;
-        let s12 = m12[i] - u1 * u2;
-        let a1 = two * u1 * u2 + c1;
-        let a2 = two * s12 + c2;
-        let b1 = u1 * u1 + u2 * u2 + c1;
-        let b2 = s1 + s2 + c2;
-        let s = (a1 * a2) / (b1 * b2);
-        total = total + s;
-        if want_grad {
-            let d_s1 = T::of(0.0) - s / b2;
-            let d_s12 = two * a1 / (b1 * b2);
-            let d_mu_direct = two * u2 * a2 / (b1 * b2) - s * two * u1 / b1;
-            g_mu[i] = d_mu_direct - two * u1 * d_s1 - u2 * d_s12;
-            g_11[i] = d_s1;
-            g_12[i] = d_s12;
-        }
+    let total = row_sums.into_iter().fold(zero, |a, v| a + v);
+    if !with_grad {
+        return (total, None);
     }
-    if let Some(out) = grad {
-        let k_mu = f(&g_mu);
-        let k_11 = f(&g_11);
-        let k_12 = f(&g_12);
-        for i in 0..n {
-            out[i] = k_mu[i] + two * x[i] * k_11[i] + y[i] * k_12[i];
+    drop(maps);
+    let coeffs = [&g_mu, &g_11, &g_12];
+    let k: Vec<Vec<T>> = (0..9)
+        .into_par_iter()
+        .map(|job| {
+            let (c, kind) = (job / 3, job % 3);
+            filtered(&coeffs[kind][c * n..(c + 1) * n], w, h)
+        })
+        .collect();
+    let grads: Vec<Vec<T>> = (0..3)
+        .into_par_iter()
+        .map(|c| {
+            let (k_mu, k_11, k_12) = (&k[c * 3], &k[c * 3 + 1], &k[c * 3 + 2]);
+            (0..n)
+                .map(|i| k_mu[i] + two * xs[c][i] * k_11[i] + ys[c][i] * k_12[i])
+                .collect::<Vec<T>>()
+        })
+        .collect();
+    let grads: [Vec<T>; 3] = grads.try_into().unwrap_or_else(|_| unreachable!());
+    (total, Some(grads))
+}
+
+/// Gradient coefficient rows written by [`ssim_row`].
+type CoeffRows<'a, T> = (&'a mut [T], &'a mut [T], &'a mut [T]);
+
+/// SSIM map of one row of channel `c` starting at pixel `start`; returns its
+/// sum and, with `grad`, writes the row's gradient coefficients.
+#[inline(always)]
+fn ssim_row_impl<T: Real>(
+    maps: &[Vec<T>],
+    c: usize,
+    start: usize,
+    w: usize,
+    grad: Option<CoeffRows<'_, T>>,
+) -> T {
+    {
+        let m = &maps[c * 5..c * 5 + 5];
+        let (c1, c2) = (T::of(SSIM_C1), T::of(SSIM_C2));
+        let two = T::of(2.0);
+        let zero = T::of(0.0);
+        let terms = |i: usize| {
+            let (u1, u2) = (m[0][i], m[1][i]);
+            let s1 = m[2][i] - u1 * u1;
+            let s2 = m[3][i] - u2 * u2;
+            let s12 = m[4][i] - u1 * u2;
+            let a1 = two * u1 * u2 + c1;
+            let a2 = two * s12 + c2;
+            let b1 = u1 * u1 + u2 * u2 + c1;
+            let b2 = s1 + s2 + c2;
+            (u1, u2, a1, a2, b1, b2)
+        };
+        let mut sum = zero;
+        match grad {
+            None => {
+                for j in 0..w {
+                    let (_, _, a1, a2, b1, b2) = terms(start + j);
+                    sum = sum + (a1 * a2) / (b1 * b2);
+                }
+            }
+            Some((gm, g1, g2)) => {
+                for j in 0..w {
+                    let (u1, u2, a1, a2, b1, b2) = terms(start + j);
+                    let inv = T::of(1.0) / (b1 * b2);
+                    let s = a1 * a2 * inv;
+                    sum = sum + s;
+                    // s = f(E[x], var x, cov xy); the variances chain back to
+                    // the raw moments E[x^2] and E[xy].
+                    let d_s1 = zero - s / b2;
+                    let d_s12 = two * a1 * inv;
+                    let d_mu = two * u2 * a2 * inv - s * two * u1 / b1;
+                    gm[j] = d_mu - two * u1 * d_s1 - u2 * d_s12;
+                    g1[j] = d_s1;
+                    g2[j] = d_s12;
+                }
+            }
         }
+        sum
     }
-    total
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn ssim_row_avx2<T: Real>(
+    maps: &[Vec<T>],
+    c: usize,
+    start: usize,
+    w: usize,
+    grad: Option<CoeffRows<'_, T>>,
+) -> T {
+    ssim_row_impl(maps, c, start, w, grad)
+}
+
+/// SSIM map of one row (see [`ssim_row_impl`]), with AVX2 where available.
+fn ssim_row<T: Real>(
+    maps: &[Vec<T>],
+    c: usize,
+    start: usize,
+    w: usize,
+    grad: Option<CoeffRows<'_, T>>,
+) -> T {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the required CPU features were detected.
+        return unsafe { ssim_row_avx2(maps, c, start, w, grad) };
+    }
+    ssim_row_impl(maps, c, start, w, grad)
 }
 
 fn loss_generic<T: Real>(
@@ -217,28 +353,16 @@ fn loss_generic<T: Real>(
     let count = T::of((3 * n) as f64);
     let xs = planes(render, w, h);
     let ys = planes(target, w, h);
-    let per_channel: Vec<(T, Vec<T>)> = (0..3)
-        .into_par_iter()
-        .map(|c| {
-            let mut g = if with_grad {
-                vec![T::of(0.0); n]
-            } else {
-                Vec::new()
-            };
-            let s = ssim_channel(&xs[c], &ys[c], w, h, with_grad.then_some(&mut g[..]));
-            (s, g)
-        })
-        .collect();
-    let ssim_sum: T = per_channel.iter().map(|(s, _)| *s).sum();
+    let (ssim_total, ssim_grad) = ssim_sum(&xs, &ys, w, h, with_grad);
     let l1_sum: T = render
         .iter()
         .zip(target)
         .map(|(&a, &b)| if a > b { a - b } else { b - a })
         .sum();
     let one = T::of(1.0);
-    let loss = (one - lambda) * l1_sum / count + lambda * (one - ssim_sum / count);
+    let loss = (one - lambda) * l1_sum / count + lambda * (one - ssim_total / count);
     let mut grad = Vec::new();
-    if with_grad {
+    if let Some(sg) = ssim_grad {
         grad = vec![T::of(0.0); 3 * n];
         let l1w = (one - lambda) / count;
         let sw = lambda / count;
@@ -254,7 +378,7 @@ fn loss_generic<T: Real>(
                 } else {
                     zero
                 };
-                grad[i * 3 + c] = l1w * sign - sw * per_channel[c].1[i];
+                grad[i * 3 + c] = l1w * sign - sw * sg[c][i];
             }
         }
     }
@@ -291,10 +415,7 @@ pub fn loss_and_grad_generic<T: Real>(
 pub fn ssim(a: &[f32], b: &[f32], w: usize, h: usize) -> Result<f32, RenderError> {
     check(a, b, w, h)?;
     let (xs, ys) = (planes(a, w, h), planes(b, w, h));
-    let total: f64 = (0..3)
-        .into_par_iter()
-        .map(|c| ssim_channel(&xs[c], &ys[c], w, h, None).to_f64())
-        .sum();
+    let total = ssim_sum(&xs, &ys, w, h, false).0.to_f64();
     Ok((total / (3 * w * h) as f64) as f32)
 }
 

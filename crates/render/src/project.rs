@@ -2,10 +2,32 @@
 //! product (backward), in f32.
 
 use crate::config::{CamF32, RasterConfig};
+use crate::fastmath::{Unfused, fast_exp};
 use crate::gaussians::{Gaussians, sh_coeffs_for_degree};
 use crate::sh;
 
 type M3 = [[f32; 3]; 3];
+
+/// `[e(0), e(1), e(2)]` written out: `array::map` closures are not always
+/// inlined, which would take them out of the AVX2-compiled callers.
+macro_rules! arr3 {
+    (|$k:ident| $e:expr) => {
+        [
+            {
+                let $k = 0;
+                $e
+            },
+            {
+                let $k = 1;
+                $e
+            },
+            {
+                let $k = 2;
+                $e
+            },
+        ]
+    };
+}
 
 /// A projected Gaussian as the tile kernels read it (one cache line).
 #[derive(Debug, Clone, Copy, Default)]
@@ -46,12 +68,12 @@ pub(crate) enum Cull {
     HugeScale,
 }
 
-#[inline]
+#[inline(always)]
 pub(crate) fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+    1.0 / (1.0 + fast_exp::<Unfused>(-x))
 }
 
-#[inline]
+#[inline(always)]
 fn mat_mul(a: &M3, b: &M3) -> M3 {
     let mut c = [[0.0; 3]; 3];
     for i in 0..3 {
@@ -62,7 +84,7 @@ fn mat_mul(a: &M3, b: &M3) -> M3 {
     c
 }
 
-#[inline]
+#[inline(always)]
 fn transpose(a: &M3) -> M3 {
     let mut t = [[0.0; 3]; 3];
     for i in 0..3 {
@@ -73,21 +95,21 @@ fn transpose(a: &M3) -> M3 {
     t
 }
 
-#[inline]
+#[inline(always)]
 fn mat_vec(a: &M3, v: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|i| a[i][0] * v[0] + a[i][1] * v[1] + a[i][2] * v[2])
+    arr3!(|i| a[i][0] * v[0] + a[i][1] * v[1] + a[i][2] * v[2])
 }
 
-#[inline]
+#[inline(always)]
 fn mat_t_vec(a: &M3, v: [f32; 3]) -> [f32; 3] {
-    [0, 1, 2].map(|j| a[0][j] * v[0] + a[1][j] * v[1] + a[2][j] * v[2])
+    arr3!(|j| a[0][j] * v[0] + a[1][j] * v[1] + a[2][j] * v[2])
 }
 
 /// Unit quaternion `(w, x, y, z)`, its inverse norm, and its rotation matrix.
-#[inline]
+#[inline(always)]
 fn quat_rot(q: [f32; 4]) -> ([f32; 4], f32, M3) {
     let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    let [w, x, y, z] = q.map(|v| v * inv);
+    let [w, x, y, z] = [q[0] * inv, q[1] * inv, q[2] * inv, q[3] * inv];
     let r = [
         [
             1.0 - 2.0 * (y * y + z * z),
@@ -125,7 +147,7 @@ struct Geometry {
     det: f32,
 }
 
-#[inline]
+#[inline(always)]
 fn geometry(g: &Gaussians, i: usize, cam: &CamF32, cfg: &RasterConfig) -> Result<Geometry, Cull> {
     let pc = {
         let v = mat_vec(&cam.r, g.means[i]);
@@ -135,12 +157,13 @@ fn geometry(g: &Gaussians, i: usize, cam: &CamF32, cfg: &RasterConfig) -> Result
     if !(pc[2] >= cfg.near && pc[2] <= cfg.far) {
         return Err(Cull::Invisible);
     }
-    let s = g.log_scales[i].map(f32::exp);
+    let ls = g.log_scales[i];
+    let s = arr3!(|k| fast_exp::<Unfused>(ls[k]));
     if s.iter().any(|&v| !(v <= cfg.max_scale)) {
         return Err(Cull::HugeScale);
     }
     let (qn, qinv, rq) = quat_rot(g.quats[i]);
-    let m = [0, 1, 2].map(|r| [rq[r][0] * s[0], rq[r][1] * s[1], rq[r][2] * s[2]]);
+    let m = arr3!(|r| [rq[r][0] * s[0], rq[r][1] * s[1], rq[r][2] * s[2]]);
     // World covariance M M^T, then camera covariance W S W^T with W M = (W M).
     let wm = mat_mul(&cam.r, &m);
     let mut sigma_c = [[0.0f32; 3]; 3];
@@ -164,7 +187,7 @@ fn geometry(g: &Gaussians, i: usize, cam: &CamF32, cfg: &RasterConfig) -> Result
         [0.0, cam.fy * rz, -cam.fy * ty * rz * rz],
     ];
     // J Sigma_c J^T.
-    let js = [0, 1].map(|r| mat_t_vec(&sigma_c, j[r]));
+    let js = [mat_t_vec(&sigma_c, j[0]), mat_t_vec(&sigma_c, j[1])];
     let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
     let a = dot(js[0], j[0]) + cfg.eps2d;
     let b = dot(js[0], j[1]);
@@ -190,7 +213,7 @@ fn geometry(g: &Gaussians, i: usize, cam: &CamF32, cfg: &RasterConfig) -> Result
 }
 
 /// Unit view direction in the Gaussian's SH frame and the length it had.
-#[inline]
+#[inline(always)]
 fn view_dir(g: &Gaussians, i: usize, cam: &CamF32) -> ([f32; 3], f32) {
     let p = g.means[i];
     let mut u = [
@@ -205,11 +228,11 @@ fn view_dir(g: &Gaussians, i: usize, cam: &CamF32) -> ([f32; 3], f32) {
     }
     let len = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
     let inv = 1.0 / len;
-    (u.map(|v| v * inv), len)
+    ([u[0] * inv, u[1] * inv, u[2] * inv], len)
 }
 
 /// SH colour before the clamp at zero (bias 0.5 included).
-#[inline]
+#[inline(always)]
 fn sh_colour(g: &Gaussians, i: usize, d: [f32; 3], b: &mut [f32; 16]) -> [f32; 3] {
     let n = sh_coeffs_for_degree(g.sh_degree);
     sh::basis(n, d, b);
@@ -224,7 +247,7 @@ fn sh_colour(g: &Gaussians, i: usize, d: [f32; 3], b: &mut [f32; 16]) -> [f32; 3
     col
 }
 
-#[inline]
+#[inline(always)]
 fn opacity(g: &Gaussians, i: usize) -> (f32, f32) {
     let sig = sigmoid(g.opacity_logits[i]);
     let scale = g.opacity_scale.as_ref().map_or(1.0, |s| s[i]);
@@ -233,6 +256,7 @@ fn opacity(g: &Gaussians, i: usize) -> (f32, f32) {
 
 /// Projects Gaussian `i`; also returns its radius in pixels (the larger of
 /// the two half-extents of the bounding box).
+#[inline(always)]
 pub(crate) fn project(
     g: &Gaussians,
     i: usize,
@@ -273,7 +297,8 @@ pub(crate) fn project(
     }
     let (d, _) = view_dir(g, i, cam);
     let mut basis = [0.0f32; 16];
-    let col = sh_colour(g, i, d, &mut basis).map(|v| v.max(0.0));
+    let raw = sh_colour(g, i, d, &mut basis);
+    let col = arr3!(|k| raw[k].max(0.0));
     let inv_det = 1.0 / geo.det;
     let (ca, cb, cc) = (c * inv_det, -b * inv_det, a * inv_det);
     Ok((
@@ -335,6 +360,7 @@ impl GaussGrad<'_> {
 
 /// Chains screen-space gradients `v` of a visible Gaussian back to its
 /// parameters.
+#[inline(always)]
 pub(crate) fn backward(
     g: &Gaussians,
     i: usize,
@@ -392,7 +418,7 @@ pub(crate) fn backward(
             vcov[k][0] * j[0][2] + vcov[k][1] * j[1][2],
         ];
         let t = mat_t_vec(&geo.sigma_c, vj);
-        v_j[k] = t.map(|x| 2.0 * x);
+        v_j[k] = [2.0 * t[0], 2.0 * t[1], 2.0 * t[2]];
     }
 
     // Camera-space centre: through the projected centre, J and the depth.
@@ -426,7 +452,8 @@ pub(crate) fn backward(
     // Sigma_c = W Sigma W^T -> dSigma = W^T dSigma_c W; Sigma = M M^T.
     let w = &cam.r;
     let v_sigma = mat_mul(&mat_mul(&transpose(w), &v_sigma_c), w);
-    let v_m = mat_mul(&v_sigma, &geo.m).map(|r| r.map(|x| 2.0 * x));
+    let vm = mat_mul(&v_sigma, &geo.m);
+    let v_m = arr3!(|r| arr3!(|c| 2.0 * vm[r][c]));
     let mut v_rq = [[0.0f32; 3]; 3];
     let mut v_s = [0.0f32; 3];
     for r in 0..3 {
@@ -435,7 +462,7 @@ pub(crate) fn backward(
             v_s[k] += geo.rq[r][k] * v_m[r][k];
         }
     }
-    *out.log_scale = [0, 1, 2].map(|k| v_s[k] * geo.s[k]);
+    *out.log_scale = arr3!(|k| v_s[k] * geo.s[k]);
 
     // Rotation from the unit quaternion, then through the normalisation.
     let [qw, qx, qy, qz] = geo.qn;
@@ -475,7 +502,7 @@ pub(crate) fn backward(
     let mut basis = [0.0f32; 16];
     let raw = sh_colour(g, i, d, &mut basis);
     let v_col = [v_r, v_g, v_b];
-    let v_col = [0, 1, 2].map(|k| if raw[k] >= 0.0 { v_col[k] } else { 0.0 });
+    let v_col = arr3!(|k| if raw[k] >= 0.0 { v_col[k] } else { 0.0 });
     let n = sh_coeffs_for_degree(g.sh_degree);
     let base = i * g.sh_coeffs * 3;
     let coeffs = &g.sh[base..base + n * 3];
@@ -492,7 +519,7 @@ pub(crate) fn backward(
         let vd = sh::basis_grad_dot(n, d, &wk);
         let dd = vd[0] * d[0] + vd[1] * d[1] + vd[2] * d[2];
         let inv = 1.0 / len;
-        let mut vu = [0, 1, 2].map(|k| (vd[k] - dd * d[k]) * inv);
+        let mut vu = arr3!(|k| (vd[k] - dd * d[k]) * inv);
         if let Some(f) = &g.sh_frame {
             let f = &f[i];
             let r = [[f[0], f[1], f[2]], [f[3], f[4], f[5]], [f[6], f[7], f[8]]];
@@ -507,4 +534,24 @@ pub(crate) fn backward(
     let nx = v_mx * 0.5 * cam.width as f32;
     let ny = v_my * 0.5 * cam.height as f32;
     *out.grad2d_norm = (nx * nx + ny * ny).sqrt();
+}
+
+/// Runs `f` compiled with AVX2 and FMA where the CPU has them. The scalar
+/// per-Gaussian code gains from it too: without SSE4.1, `floor` and `ceil`
+/// are library calls, and small fixed-size loops vectorise wider.
+#[inline(always)]
+pub(crate) fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,fma")]
+        fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the required CPU features were detected just above.
+            return unsafe { run(f) };
+        }
+    }
+    f()
 }

@@ -19,6 +19,7 @@
 use crate::config::RasterConfig;
 use crate::fastmath::{Fused, MulAdd, Unfused, fast_exp};
 use crate::project::{G2D, Splat};
+use rayon::prelude::*;
 use std::sync::atomic::{AtomicU32, Ordering};
 
 /// Tile side in pixels.
@@ -70,44 +71,78 @@ pub(crate) fn tile_rect(s: &Splat) -> ([u16; 4], u32) {
 
 /// Bins depth-sorted splats into tiles; `pair_start` is the prefix sum of
 /// the per-Gaussian tile counts.
+///
+/// Runs in parallel over bands of tile rows: a band owns a contiguous range
+/// of the tile lists and scans the sorted splats for those touching it, so
+/// each tile list comes out in depth order whatever the number of bands.
 pub(crate) fn bin(sorted: &[SortItem], pair_start: Vec<u32>, width: u32, height: u32) -> Binning {
     let tiles_x = (width as usize).div_ceil(TILE);
     let tiles_y = (height as usize).div_ceil(TILE);
-    let mut counts = vec![0u32; tiles_x * tiles_y + 1];
-    for it in sorted {
-        let [x0, x1, y0, y1] = it.rect.map(usize::from);
-        for ty in y0..y1 {
-            for c in &mut counts[ty * tiles_x + x0..ty * tiles_x + x1] {
-                *c += 1;
+    let bands = tiles_y.min(4 * rayon::current_num_threads()).max(1);
+    let band_rows = tiles_y.div_ceil(bands);
+    let band_of = |b: usize| (b * band_rows).min(tiles_y)..((b + 1) * band_rows).min(tiles_y);
+    // Per-tile counts, band by band.
+    let counts: Vec<Vec<u32>> = (0..bands)
+        .into_par_iter()
+        .map(|b| {
+            let rows = band_of(b);
+            let mut c = vec![0u32; rows.len() * tiles_x];
+            for it in sorted {
+                let [x0, x1, y0, y1] = it.rect.map(usize::from);
+                for ty in y0.max(rows.start)..y1.min(rows.end) {
+                    let row = (ty - rows.start) * tiles_x;
+                    for v in &mut c[row + x0..row + x1] {
+                        *v += 1;
+                    }
+                }
             }
-        }
-    }
-    // Exclusive prefix sum: counts becomes the tile offsets.
+            c
+        })
+        .collect();
+    // Exclusive prefix sum over all tiles in tile order.
+    let mut tile_offsets = Vec::with_capacity(tiles_x * tiles_y + 1);
     let mut acc = 0u32;
-    for c in counts.iter_mut() {
-        let n = *c;
-        *c = acc;
-        acc += n;
+    for c in counts.iter().flatten() {
+        tile_offsets.push(acc);
+        acc += c;
     }
+    tile_offsets.push(acc);
     let total = acc as usize;
-    let tile_offsets = counts;
-    let mut cursor = tile_offsets.clone();
     let mut entries = vec![0u32; total];
     let mut entry_pair = vec![0u32; total];
-    for it in sorted {
-        let gid = it.key as u32;
-        let [x0, x1, y0, y1] = it.rect.map(usize::from);
-        let mut p = it.pair;
-        for ty in y0..y1 {
-            for tx in x0..x1 {
-                let cur = &mut cursor[ty * tiles_x + tx];
-                entries[*cur as usize] = gid;
-                entry_pair[*cur as usize] = p;
-                *cur += 1;
-                p += 1;
+    // Split the outputs into the bands' contiguous ranges.
+    let mut parts = Vec::with_capacity(bands);
+    let (mut e_rest, mut p_rest) = (&mut entries[..], &mut entry_pair[..]);
+    for b in 0..bands {
+        let rows = band_of(b);
+        let len = (tile_offsets[rows.end * tiles_x] - tile_offsets[rows.start * tiles_x]) as usize;
+        let (e, er) = e_rest.split_at_mut(len);
+        let (p, pr) = p_rest.split_at_mut(len);
+        parts.push((rows, e, p));
+        e_rest = er;
+        p_rest = pr;
+    }
+    parts.into_par_iter().for_each(|(rows, e, p)| {
+        let base = tile_offsets[rows.start * tiles_x];
+        let mut cursor: Vec<u32> = tile_offsets[rows.start * tiles_x..rows.end * tiles_x]
+            .iter()
+            .map(|&o| o - base)
+            .collect();
+        for it in sorted {
+            let [x0, x1, y0, y1] = it.rect.map(usize::from);
+            let width = (x1 - x0) as u32;
+            for ty in y0.max(rows.start)..y1.min(rows.end) {
+                // Pair slots run over the rectangle in row-major order.
+                let first = it.pair + (ty - y0) as u32 * width;
+                let row = (ty - rows.start) * tiles_x;
+                for (slot, cur) in (first..).zip(&mut cursor[row + x0..row + x1]) {
+                    e[*cur as usize] = it.key as u32;
+                    p[*cur as usize] = slot;
+                    *cur += 1;
+                }
             }
         }
-    }
+    });
     Binning {
         tiles_x,
         tiles_y,

@@ -22,7 +22,7 @@ pub(crate) const C3: [f32; 7] = [
 
 /// Basis values `b[k]` for the first `n` (1, 4, 9 or 16) functions at unit
 /// direction `(x, y, z)`; the rest of `b` is left untouched.
-#[inline]
+#[inline(always)]
 pub(crate) fn basis(n: usize, [x, y, z]: [f32; 3], b: &mut [f32; 16]) {
     b[0] = C0;
     if n <= 1 {
@@ -55,7 +55,7 @@ pub(crate) fn basis(n: usize, [x, y, z]: [f32; 3], b: &mut [f32; 16]) {
 /// `sum_k w[k] * grad b_k(d)` for the first `n` basis functions: the
 /// gradient of a weighted sum of the basis with respect to the direction
 /// (treated as a free 3-vector; normalisation is chained by the caller).
-#[inline]
+#[inline(always)]
 pub(crate) fn basis_grad_dot(n: usize, [x, y, z]: [f32; 3], w: &[f32; 16]) -> [f32; 3] {
     let mut g = [0.0f32; 3];
     if n <= 1 {

@@ -222,6 +222,8 @@ fn rejects_non_finite_and_degenerate_inputs() {
             index: 4
         })
     );
+    // The forward pass checks SH while projecting; same verdict as validate.
+    assert_eq!(fwd(&g), g.validate());
     let mut g = base.clone();
     g.opacity_logits[1] = f32::NAN;
     assert_eq!(

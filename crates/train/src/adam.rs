@@ -1,0 +1,1473 @@
+//! Adam over every parameter of a [`Model`], with the semantics of
+//! `torch.optim.Adam` and the learning rates of the official ScrewSplat code
+//! (itself 3DGS's).
+//!
+//! # Semantics
+//! - Per element, with `t` the number of steps the group's state has seen
+//!   (no weight decay, no AMSGrad):
+//!   `m <- m + (1 - b1) (g - m)`, `v <- b2 v + (1 - b2) g^2`,
+//!   `p <- p - lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)`,
+//!   with `b1 = 0.9`, `b2 = 0.999`, `eps = 1e-15` (3DGS). Scalars are
+//!   formed in f64 and applied in the parameter's precision, as torch does.
+//! - Every row of a stepped group is updated, including rows whose gradient
+//!   is zero (their moments decay and still move them), as torch does with
+//!   dense gradients.
+//! - Groups and step counts follow the official code: one optimiser for the
+//!   Gaussian tensors (shared step count), one for the screws, one for the
+//!   confidences, and one per configuration for the joint angles, of which
+//!   only the configurations rendered in a step are stepped. A frozen group
+//!   is not stepped at all (its state and step count stay), like an
+//!   optimiser whose `step()` is no longer called.
+//! - Structural edits keep the step count and give new rows zero moments,
+//!   as 3DGS's `cat_tensors_to_optimizer`, `_prune_optimizer` and
+//!   `replace_tensor_to_optimizer` do.
+//!
+//! The update is element-wise, so the parallel passes are bit-identical
+//! whatever the thread count.
+
+use rayon::prelude::*;
+use screwsplat_model::{Model, ModelGrads};
+use serde::{Deserialize, Serialize};
+use std::ops::AddAssign;
+
+/// Adam's first-moment decay (torch's default, used by 3DGS).
+pub const BETA1: f64 = 0.9;
+/// Adam's second-moment decay (torch's default, used by 3DGS).
+pub const BETA2: f64 = 0.999;
+/// Adam's denominator epsilon, as 3DGS sets it.
+pub const EPS: f64 = 1e-15;
+
+/// Elements per parallel work item.
+const CHUNK: usize = 1 << 14;
+
+/// Learning rates of every parameter group (official defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct LearningRates {
+    /// Initial position learning rate, before [`Self::spatial_scale`].
+    pub means_init: f32,
+    /// Final position learning rate, before [`Self::spatial_scale`].
+    pub means_final: f32,
+    /// 3DGS's `lr_delay_mult`; only acts when `means_delay_steps > 0`.
+    pub means_delay_mult: f32,
+    /// 3DGS's `lr_delay_steps` (0 in the official schedule: no warm-up).
+    pub means_delay_steps: u64,
+    /// Steps over which the position rate decays; constant after.
+    pub means_max_steps: u64,
+    /// Multiplier of both position rates (3DGS's `spatial_lr_scale`, the
+    /// scene extent); set by the caller.
+    pub spatial_scale: f32,
+    /// SH DC coefficients.
+    pub sh_dc: f32,
+    /// Higher SH coefficients.
+    pub sh_rest: f32,
+    /// Opacity logits.
+    pub opacity: f32,
+    /// Log-scales.
+    pub scale: f32,
+    /// Quaternions.
+    pub rotation: f32,
+    /// Part logits.
+    pub part_logits: f32,
+    /// Raw screw parameters `(w, v)`.
+    pub screw: f32,
+    /// Confidence logits.
+    pub gamma: f32,
+    /// Raw joint angles.
+    pub angles: f32,
+}
+
+impl Default for LearningRates {
+    fn default() -> Self {
+        Self {
+            means_init: 1.6e-4,
+            means_final: 1.6e-6,
+            means_delay_mult: 0.01,
+            means_delay_steps: 0,
+            means_max_steps: 30_000,
+            spatial_scale: 1.0,
+            sh_dc: 0.0025,
+            sh_rest: 0.0025 / 20.0,
+            opacity: 0.025,
+            scale: 0.005,
+            rotation: 0.001,
+            part_logits: 0.1,
+            screw: 0.003,
+            gamma: 0.01,
+            angles: 0.01,
+        }
+    }
+}
+
+impl LearningRates {
+    /// Position learning rate at `step`: 3DGS's `get_expon_lr_func`, a
+    /// log-linear interpolation from `means_init` to `means_final` over
+    /// `means_max_steps` (held at the final rate after), both times
+    /// `spatial_scale`, times the delay factor
+    /// `mult + (1 - mult) sin(pi/2 clamp(step / delay_steps, 0, 1))` when
+    /// `means_delay_steps > 0` (1 otherwise).
+    pub fn means_lr(&self, step: u64) -> f32 {
+        let s = self.spatial_scale as f64;
+        let (init, fin) = (self.means_init as f64 * s, self.means_final as f64 * s);
+        if init == 0.0 && fin == 0.0 {
+            return 0.0;
+        }
+        let delay = if self.means_delay_steps > 0 {
+            let mult = self.means_delay_mult as f64;
+            let x = (step as f64 / self.means_delay_steps as f64).clamp(0.0, 1.0);
+            mult + (1.0 - mult) * (0.5 * std::f64::consts::PI * x).sin()
+        } else {
+            1.0
+        };
+        let t = if self.means_max_steps == 0 {
+            1.0
+        } else {
+            (step as f64 / self.means_max_steps as f64).clamp(0.0, 1.0)
+        };
+        (delay * (init.ln() * (1.0 - t) + fin.ln() * t).exp()) as f32
+    }
+}
+
+/// Parameter groups that are not stepped (fine-tuning after screw pruning,
+/// ScrewSpawn). Default: nothing frozen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Frozen {
+    /// Screw parameters `(w, v)`.
+    pub screws: bool,
+    /// Joint angles of every configuration.
+    pub angles: bool,
+    /// Confidence logits (fixed-confidence screws are never updated anyway).
+    pub gamma: bool,
+    /// Part logits.
+    pub part_logits: bool,
+}
+
+/// Accumulated gradients of one optimiser step, shaped like a [`Model`].
+///
+/// Joint-angle gradients cover every configuration (`[config][screw]`);
+/// `configs` marks those that were rendered: only their angle optimisers
+/// are stepped (see the module docs).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Grads {
+    /// dL/d(means).
+    pub means: Vec<[f32; 3]>,
+    /// dL/d(quats).
+    pub quats: Vec<[f32; 4]>,
+    /// dL/d(log_scales).
+    pub log_scales: Vec<[f32; 3]>,
+    /// dL/d(opacity_logits).
+    pub opacity_logits: Vec<f32>,
+    /// dL/d(sh), `[gaussian][coefficient][channel]`.
+    pub sh: Vec<f32>,
+    /// dL/d(part_logits), `[gaussian][part]`.
+    pub part_logits: Vec<f32>,
+    /// dL/d(w) per screw.
+    pub screw_w: Vec<[f64; 3]>,
+    /// dL/d(v) per screw.
+    pub screw_v: Vec<[f64; 3]>,
+    /// dL/d(gamma_logit) per screw.
+    pub gamma_logits: Vec<f32>,
+    /// dL/d(raw joint angle), `[config][screw]`.
+    pub angles_raw: Vec<f32>,
+    /// Configurations that contributed a gradient.
+    pub configs: Vec<bool>,
+}
+
+fn add_into(dst: &mut [f32], src: &[f32]) {
+    assert_eq!(dst.len(), src.len(), "gradient shapes differ");
+    dst.par_chunks_mut(CHUNK)
+        .zip(src.par_chunks(CHUNK))
+        .for_each(|(d, s)| d.iter_mut().zip(s).for_each(|(d, s)| *d += s));
+}
+
+impl Grads {
+    /// Zero gradients shaped like `model`, no configuration rendered.
+    pub fn zeros(model: &Model) -> Self {
+        let g = &model.gaussians;
+        let n = g.len();
+        let ns = model.screws.len();
+        let k = model.n_configs();
+        Self {
+            means: vec![[0.0; 3]; n],
+            quats: vec![[0.0; 4]; n],
+            log_scales: vec![[0.0; 3]; n],
+            opacity_logits: vec![0.0; n],
+            sh: vec![0.0; g.sh.len()],
+            part_logits: vec![0.0; g.part_logits.len()],
+            screw_w: vec![[0.0; 3]; ns],
+            screw_v: vec![[0.0; 3]; ns],
+            gamma_logits: vec![0.0; ns],
+            angles_raw: vec![0.0; k * ns],
+            configs: vec![false; k],
+        }
+    }
+
+    /// The gradients of one render, for a model with `n_configs`
+    /// configurations.
+    pub fn from_model_grads(g: &ModelGrads, n_configs: usize) -> Self {
+        Self::from_model_grads_owned(g.clone(), n_configs)
+    }
+
+    /// As [`Self::from_model_grads`], reusing the per-Gaussian buffers.
+    pub fn from_model_grads_owned(g: ModelGrads, n_configs: usize) -> Self {
+        let ns = g.screw_w.len();
+        assert!(
+            g.config < n_configs,
+            "configuration {} out of range",
+            g.config
+        );
+        assert_eq!(g.angles_raw.len(), ns, "angle gradients per screw");
+        let mut angles_raw = vec![0.0; n_configs * ns];
+        angles_raw[g.config * ns..(g.config + 1) * ns].copy_from_slice(&g.angles_raw);
+        let mut configs = vec![false; n_configs];
+        configs[g.config] = true;
+        Self {
+            means: g.means,
+            quats: g.quats,
+            log_scales: g.log_scales,
+            opacity_logits: g.opacity_logits,
+            sh: g.sh,
+            part_logits: g.part_logits,
+            screw_w: g.screw_w,
+            screw_v: g.screw_v,
+            gamma_logits: g.gamma_logits,
+            angles_raw,
+            configs,
+        }
+    }
+
+    /// Adds the gradients of one more render.
+    pub fn add_model_grads(&mut self, g: &ModelGrads) {
+        let ns = self.gamma_logits.len();
+        assert!(g.config < self.configs.len(), "configuration out of range");
+        assert_eq!(g.angles_raw.len(), ns, "angle gradients per screw");
+        self.add_gaussian_parts(
+            &g.means,
+            &g.quats,
+            &g.log_scales,
+            &g.opacity_logits,
+            &g.sh,
+            &g.part_logits,
+        );
+        self.add_screw_parts(&g.screw_w, &g.screw_v, &g.gamma_logits);
+        for (d, s) in self.angles_raw[g.config * ns..(g.config + 1) * ns]
+            .iter_mut()
+            .zip(&g.angles_raw)
+        {
+            *d += s;
+        }
+        self.configs[g.config] = true;
+    }
+
+    /// Adds a gradient on the confidence logits, such as the parsimony
+    /// term's from [`screwsplat_model::parsimony`].
+    pub fn add_gamma(&mut self, grad: &[f32]) {
+        assert_eq!(grad.len(), self.gamma_logits.len(), "one value per screw");
+        for (d, s) in self.gamma_logits.iter_mut().zip(grad) {
+            *d += s;
+        }
+    }
+
+    /// Name of the first tensor holding a NaN or infinity, if any.
+    pub fn first_non_finite(&self) -> Option<&'static str> {
+        let bad32 = |v: &[f32]| {
+            v.par_chunks(CHUNK)
+                .any(|c| !c.iter().fold(true, |ok, x| ok & x.is_finite()))
+        };
+        let bad64 = |v: &[f64]| v.iter().any(|x| !x.is_finite());
+        [
+            ("means", bad32(self.means.as_flattened())),
+            ("quats", bad32(self.quats.as_flattened())),
+            ("log_scales", bad32(self.log_scales.as_flattened())),
+            ("opacity_logits", bad32(&self.opacity_logits)),
+            ("sh", bad32(&self.sh)),
+            ("part_logits", bad32(&self.part_logits)),
+            ("screw_w", bad64(self.screw_w.as_flattened())),
+            ("screw_v", bad64(self.screw_v.as_flattened())),
+            ("gamma_logits", bad32(&self.gamma_logits)),
+            ("angles_raw", bad32(&self.angles_raw)),
+        ]
+        .into_iter()
+        .find_map(|(name, bad)| bad.then_some(name))
+    }
+
+    fn add_gaussian_parts(
+        &mut self,
+        means: &[[f32; 3]],
+        quats: &[[f32; 4]],
+        log_scales: &[[f32; 3]],
+        opacity: &[f32],
+        sh: &[f32],
+        parts: &[f32],
+    ) {
+        add_into(self.means.as_flattened_mut(), means.as_flattened());
+        add_into(self.quats.as_flattened_mut(), quats.as_flattened());
+        add_into(
+            self.log_scales.as_flattened_mut(),
+            log_scales.as_flattened(),
+        );
+        add_into(&mut self.opacity_logits, opacity);
+        add_into(&mut self.sh, sh);
+        add_into(&mut self.part_logits, parts);
+    }
+
+    fn add_screw_parts(&mut self, w: &[[f64; 3]], v: &[[f64; 3]], gamma: &[f32]) {
+        assert!(
+            w.len() == self.screw_w.len()
+                && v.len() == self.screw_v.len()
+                && gamma.len() == self.gamma_logits.len(),
+            "gradient shapes differ"
+        );
+        for (d, s) in self.screw_w.iter_mut().zip(w) {
+            (0..3).for_each(|a| d[a] += s[a]);
+        }
+        for (d, s) in self.screw_v.iter_mut().zip(v) {
+            (0..3).for_each(|a| d[a] += s[a]);
+        }
+        for (d, s) in self.gamma_logits.iter_mut().zip(gamma) {
+            *d += s;
+        }
+    }
+
+    /// Panics unless the gradients are shaped like `model`.
+    fn assert_shape(&self, model: &Model) {
+        let g = &model.gaussians;
+        let n = g.len();
+        let ns = model.screws.len();
+        let k = model.n_configs();
+        assert!(
+            self.means.len() == n
+                && self.quats.len() == n
+                && self.log_scales.len() == n
+                && self.opacity_logits.len() == n
+                && self.sh.len() == g.sh.len()
+                && self.part_logits.len() == g.part_logits.len(),
+            "Gaussian gradients are not shaped like the model ({n} Gaussians)"
+        );
+        assert!(
+            self.screw_w.len() == ns
+                && self.screw_v.len() == ns
+                && self.gamma_logits.len() == ns
+                && self.angles_raw.len() == k * ns
+                && self.configs.len() == k,
+            "screw or angle gradients are not shaped like the model"
+        );
+    }
+}
+
+impl AddAssign<&Grads> for Grads {
+    fn add_assign(&mut self, rhs: &Grads) {
+        self.add_gaussian_parts(
+            &rhs.means,
+            &rhs.quats,
+            &rhs.log_scales,
+            &rhs.opacity_logits,
+            &rhs.sh,
+            &rhs.part_logits,
+        );
+        self.add_screw_parts(&rhs.screw_w, &rhs.screw_v, &rhs.gamma_logits);
+        add_into(&mut self.angles_raw, &rhs.angles_raw);
+        assert_eq!(self.configs.len(), rhs.configs.len(), "configuration count");
+        for (d, s) in self.configs.iter_mut().zip(&rhs.configs) {
+            *d |= s;
+        }
+    }
+}
+
+/// A parameter group, for [`ModelOptimizer::zero_moments`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Group {
+    /// Gaussian centres.
+    Means,
+    /// Gaussian rotations.
+    Quats,
+    /// Gaussian log-scales.
+    LogScales,
+    /// Gaussian opacity logits.
+    Opacity,
+    /// All SH coefficients (DC and rest).
+    Sh,
+    /// Part logits.
+    PartLogits,
+    /// Screw parameters `(w, v)`.
+    Screws,
+    /// Confidence logits.
+    Gamma,
+    /// Joint angles of every configuration.
+    Angles,
+}
+
+/// Adam moments of one group, flat, in the parameter's layout.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub(crate) struct Moments<T> {
+    /// First moments.
+    pub(crate) m: Vec<T>,
+    /// Second moments.
+    pub(crate) v: Vec<T>,
+}
+
+impl<T: Copy + Default + Send + Sync> Moments<T> {
+    fn zeros(len: usize) -> Self {
+        Self {
+            m: vec![T::default(); len],
+            v: vec![T::default(); len],
+        }
+    }
+
+    /// Both moments, mutably.
+    fn both(&mut self) -> (&mut [T], &mut [T]) {
+        (&mut self.m, &mut self.v)
+    }
+
+    fn clear(&mut self) {
+        self.m.fill(T::default());
+        self.v.fill(T::default());
+    }
+
+    /// Rebuilds the rows (`stride` values each): `Some(i)` takes old row
+    /// `i`, `None` is a new zeroed row.
+    fn gather(&mut self, rows: &[Option<u32>], stride: usize) {
+        let pick = |old: &[T]| {
+            let mut out = Vec::with_capacity(rows.len() * stride);
+            for r in rows {
+                match r {
+                    Some(i) => {
+                        let i = *i as usize;
+                        out.extend_from_slice(&old[i * stride..(i + 1) * stride]);
+                    }
+                    None => out.extend(std::iter::repeat_n(T::default(), stride)),
+                }
+            }
+            out
+        };
+        self.m = pick(&self.m);
+        self.v = pick(&self.v);
+    }
+}
+
+/// How many steps each optimiser's state has seen (torch's `state["step"]`).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StepCounts {
+    /// Gaussian tensors (means, rotations, scales, opacity, SH).
+    pub gaussians: u64,
+    /// Part logits (equal to `gaussians` unless they were frozen).
+    pub part_logits: u64,
+    /// Screw parameters.
+    pub screws: u64,
+    /// Confidence logits.
+    pub gamma: u64,
+    /// Joint angles, per configuration.
+    pub angles: Vec<u64>,
+}
+
+/// `1 - b1^t` and `sqrt(1 - b2^t)`.
+fn bias_corrections(t: u64) -> (f64, f64) {
+    let t = t.min(i32::MAX as u64) as i32;
+    (1.0 - BETA1.powi(t), (1.0 - BETA2.powi(t)).sqrt())
+}
+
+/// Adam's constants for one step, in f32.
+#[derive(Clone, Copy)]
+struct Consts {
+    one_minus_b1: f32,
+    b2: f32,
+    one_minus_b2: f32,
+    bc2_sqrt: f32,
+    eps: f32,
+}
+
+/// The element-wise update on contiguous slices with one step size
+/// (`lr / (1 - b1^t)`), in torch's order of operations:
+/// `exp_avg.lerp_(g, 1 - b1)`, `exp_avg_sq.mul_(b2).addcmul_(g, g, 1 - b2)`,
+/// `p.addcdiv_(exp_avg, exp_avg_sq.sqrt() / sqrt(1 - b2^t) + eps, -step)`.
+#[inline(always)]
+fn kernel(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: Consts, step: f32) {
+    for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+        *m += k.one_minus_b1 * (g - *m);
+        *v = *v * k.b2 + k.one_minus_b2 * g * g;
+        *p -= step * (*m / (v.sqrt() / k.bc2_sqrt + k.eps));
+    }
+}
+
+/// One Adam step over rows of `lrs.len()` values: column `c` uses learning
+/// rate `lrs[c]`. `t` is the step count after incrementing.
+fn adam_f32(p: &mut [f32], g: &[f32], mo: (&mut [f32], &mut [f32]), lrs: &[f32], t: u64) {
+    let (m, v) = mo;
+    assert!(
+        p.len() == g.len() && p.len() == m.len() && p.len() == v.len(),
+        "parameter, gradient and moment lengths differ"
+    );
+    // Runs of equal rates within a row, `(start, end, rate)`: one run (a
+    // flat pass) for every group but the SH (DC, then the rest).
+    let stride = lrs.len();
+    assert_eq!(p.len() % stride, 0, "row stride");
+    let mut runs: Vec<(usize, usize, f32)> = Vec::new();
+    for (c, &lr) in lrs.iter().enumerate() {
+        match runs.last_mut() {
+            Some(r) if r.2 == lr => r.1 = c + 1,
+            _ => runs.push((c, c + 1, lr)),
+        }
+    }
+    let (bc1, bc2_sqrt) = bias_corrections(t);
+    let runs: Vec<(usize, usize, f32)> = runs
+        .into_iter()
+        .map(|(a, b, lr)| (a, b, (lr as f64 / bc1) as f32))
+        .collect();
+    let k = Consts {
+        one_minus_b1: (1.0 - BETA1) as f32,
+        b2: BETA2 as f32,
+        one_minus_b2: (1.0 - BETA2) as f32,
+        bc2_sqrt: bc2_sqrt as f32,
+        eps: EPS as f32,
+    };
+    let chunk = CHUNK.div_ceil(stride) * stride;
+    p.par_chunks_mut(chunk)
+        .zip(g.par_chunks(chunk))
+        .zip(m.par_chunks_mut(chunk))
+        .zip(v.par_chunks_mut(chunk))
+        .for_each(|(((p, g), m), v)| {
+            if let [(_, _, step)] = runs[..] {
+                kernel(p, g, m, v, k, step);
+                return;
+            }
+            for (((p, g), m), v) in p
+                .chunks_exact_mut(stride)
+                .zip(g.chunks_exact(stride))
+                .zip(m.chunks_exact_mut(stride))
+                .zip(v.chunks_exact_mut(stride))
+            {
+                for &(a, b, step) in &runs {
+                    kernel(&mut p[a..b], &g[a..b], &mut m[a..b], &mut v[a..b], k, step);
+                }
+            }
+        });
+}
+
+/// One Adam step in f64 (the screw parameters are stored in f64).
+fn adam_f64(p: &mut [f64], g: &[f64], mo: &mut Moments<f64>, lr: f64, t: u64) {
+    assert!(
+        p.len() == g.len() && p.len() == mo.m.len() && p.len() == mo.v.len(),
+        "parameter, gradient and moment lengths differ"
+    );
+    let (bc1, bc2_sqrt) = bias_corrections(t);
+    let step_size = lr / bc1;
+    for (((p, g), m), v) in p.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
+        *m += (1.0 - BETA1) * (g - *m);
+        *v = *v * BETA2 + (1.0 - BETA2) * g * g;
+        *p -= step_size * (*m / (v.sqrt() / bc2_sqrt + EPS));
+    }
+}
+
+/// A shape disagreement between an optimiser and its model.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("optimiser state for {group} has {got} values, the model needs {expected}")]
+pub struct ShapeMismatch {
+    /// The group that disagrees.
+    pub group: &'static str,
+    /// Values the model needs.
+    pub expected: usize,
+    /// Values held.
+    pub got: usize,
+}
+
+/// Adam state for every parameter of a [`Model`], in the model's SoA
+/// layout. Keep it in step with the model: structural edits of the
+/// Gaussians go through [`Self::gather_gaussians`] (or
+/// [`Self::select_rows`] / [`Self::append_rows_zeroed`]), changes of the
+/// screws through [`Self::reset_screw_state`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelOptimizer {
+    /// Learning rates; may be changed between steps.
+    pub lr: LearningRates,
+    pub(crate) means: Moments<f32>,
+    pub(crate) quats: Moments<f32>,
+    pub(crate) log_scales: Moments<f32>,
+    pub(crate) opacity: Moments<f32>,
+    pub(crate) sh: Moments<f32>,
+    pub(crate) part_logits: Moments<f32>,
+    pub(crate) screw_w: Moments<f64>,
+    pub(crate) screw_v: Moments<f64>,
+    pub(crate) gamma: Moments<f32>,
+    pub(crate) angles: Moments<f32>,
+    sh_stride: usize,
+    n_parts: usize,
+    steps: StepCounts,
+}
+
+impl ModelOptimizer {
+    /// Zero moments for every parameter of `model`, no step taken.
+    pub fn new(model: &Model, lr: LearningRates) -> Self {
+        let g = &model.gaussians;
+        let n = g.len();
+        let ns = model.screws.len();
+        let k = model.n_configs();
+        Self {
+            lr,
+            means: Moments::zeros(n * 3),
+            quats: Moments::zeros(n * 4),
+            log_scales: Moments::zeros(n * 3),
+            opacity: Moments::zeros(n),
+            sh: Moments::zeros(n * g.sh_coeffs * 3),
+            part_logits: Moments::zeros(n * g.n_parts),
+            screw_w: Moments::zeros(ns * 3),
+            screw_v: Moments::zeros(ns * 3),
+            gamma: Moments::zeros(ns),
+            angles: Moments::zeros(k * ns),
+            sh_stride: g.sh_coeffs * 3,
+            n_parts: g.n_parts,
+            steps: StepCounts {
+                angles: vec![0; k],
+                ..StepCounts::default()
+            },
+        }
+    }
+
+    /// The learning rates.
+    pub fn learning_rates(&self) -> &LearningRates {
+        &self.lr
+    }
+
+    /// Number of Gaussian rows held.
+    pub fn len(&self) -> usize {
+        self.opacity.m.len()
+    }
+
+    /// Whether no Gaussian rows are held.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Steps taken per optimiser.
+    pub fn steps(&self) -> &StepCounts {
+        &self.steps
+    }
+
+    /// Checks that every moment array is shaped like `model`.
+    pub fn check_shapes(&self, model: &Model) -> Result<(), ShapeMismatch> {
+        let g = &model.gaussians;
+        let n = g.len();
+        let ns = model.screws.len();
+        let k = model.n_configs();
+        let expect = [
+            ("means", n * 3, &self.means.m, &self.means.v),
+            ("quats", n * 4, &self.quats.m, &self.quats.v),
+            ("log_scales", n * 3, &self.log_scales.m, &self.log_scales.v),
+            ("opacity", n, &self.opacity.m, &self.opacity.v),
+            ("sh", g.sh.len(), &self.sh.m, &self.sh.v),
+            (
+                "part_logits",
+                g.part_logits.len(),
+                &self.part_logits.m,
+                &self.part_logits.v,
+            ),
+            ("gamma", ns, &self.gamma.m, &self.gamma.v),
+            ("angles", k * ns, &self.angles.m, &self.angles.v),
+        ];
+        for (group, expected, m, v) in expect {
+            for got in [m.len(), v.len()] {
+                if got != expected {
+                    return Err(ShapeMismatch {
+                        group,
+                        expected,
+                        got,
+                    });
+                }
+            }
+        }
+        for (group, mo) in [("screw_w", &self.screw_w), ("screw_v", &self.screw_v)] {
+            for got in [mo.m.len(), mo.v.len()] {
+                if got != ns * 3 {
+                    return Err(ShapeMismatch {
+                        group,
+                        expected: ns * 3,
+                        got,
+                    });
+                }
+            }
+        }
+        if self.steps.angles.len() != k {
+            return Err(ShapeMismatch {
+                group: "angle step counts",
+                expected: k,
+                got: self.steps.angles.len(),
+            });
+        }
+        Ok(())
+    }
+
+    /// One Adam step on every group not `frozen`, with the position
+    /// learning rate of training step `step` ([`LearningRates::means_lr`]);
+    /// joint angles only for the configurations `grads` marks. Confidences
+    /// of fixed-confidence screws are never updated. Re-normalises the
+    /// screws afterwards.
+    ///
+    /// # Panics
+    /// When `grads` or the optimiser state is not shaped like `model`.
+    pub fn step(&mut self, model: &mut Model, grads: &Grads, step: u64, frozen: &Frozen) {
+        if let Err(e) = self.check_shapes(model) {
+            panic!("optimiser out of sync with the model: {e}");
+        }
+        grads.assert_shape(model);
+        let lr = self.lr;
+        let g = &mut model.gaussians;
+
+        self.steps.gaussians += 1;
+        let t = self.steps.gaussians;
+        adam_f32(
+            g.means.as_flattened_mut(),
+            grads.means.as_flattened(),
+            self.means.both(),
+            &[lr.means_lr(step)],
+            t,
+        );
+        adam_f32(
+            g.quats.as_flattened_mut(),
+            grads.quats.as_flattened(),
+            self.quats.both(),
+            &[lr.rotation],
+            t,
+        );
+        adam_f32(
+            g.log_scales.as_flattened_mut(),
+            grads.log_scales.as_flattened(),
+            self.log_scales.both(),
+            &[lr.scale],
+            t,
+        );
+        adam_f32(
+            &mut g.opacity_logits,
+            &grads.opacity_logits,
+            self.opacity.both(),
+            &[lr.opacity],
+            t,
+        );
+        // Row layout [coefficient][channel]: the first three values are DC.
+        let sh_lrs: Vec<f32> = (0..self.sh_stride)
+            .map(|c| if c < 3 { lr.sh_dc } else { lr.sh_rest })
+            .collect();
+        adam_f32(&mut g.sh, &grads.sh, self.sh.both(), &sh_lrs, t);
+        if !frozen.part_logits {
+            self.steps.part_logits += 1;
+            adam_f32(
+                &mut g.part_logits,
+                &grads.part_logits,
+                self.part_logits.both(),
+                &[lr.part_logits],
+                self.steps.part_logits,
+            );
+        }
+
+        let items = &mut model.screws.items;
+        if !frozen.screws && !items.is_empty() {
+            self.steps.screws += 1;
+            let t = self.steps.screws;
+            let mut w: Vec<f64> = items.iter().flat_map(|s| s.w).collect();
+            let mut v: Vec<f64> = items.iter().flat_map(|s| s.v).collect();
+            adam_f64(
+                &mut w,
+                grads.screw_w.as_flattened(),
+                &mut self.screw_w,
+                lr.screw as f64,
+                t,
+            );
+            adam_f64(
+                &mut v,
+                grads.screw_v.as_flattened(),
+                &mut self.screw_v,
+                lr.screw as f64,
+                t,
+            );
+            for (j, s) in items.iter_mut().enumerate() {
+                s.w.copy_from_slice(&w[j * 3..j * 3 + 3]);
+                s.v.copy_from_slice(&v[j * 3..j * 3 + 3]);
+            }
+        }
+        if !frozen.gamma && !items.is_empty() {
+            self.steps.gamma += 1;
+            let t = self.steps.gamma;
+            for (j, s) in items.iter_mut().enumerate() {
+                if s.fixed_confidence {
+                    continue;
+                }
+                let mo = (&mut self.gamma.m[j..j + 1], &mut self.gamma.v[j..j + 1]);
+                let p = std::slice::from_mut(&mut s.gamma_logit);
+                adam_f32(p, &grads.gamma_logits[j..j + 1], mo, &[lr.gamma], t);
+            }
+        }
+        let ns = items.len();
+        if !frozen.angles && ns > 0 {
+            for (k, _) in grads.configs.iter().enumerate().filter(|(_, c)| **c) {
+                self.steps.angles[k] += 1;
+                let r = k * ns..(k + 1) * ns;
+                let mo = (&mut self.angles.m[r.clone()], &mut self.angles.v[r.clone()]);
+                adam_f32(
+                    &mut model.angles.raw[r.clone()],
+                    &grads.angles_raw[r],
+                    mo,
+                    &[lr.angles],
+                    self.steps.angles[k],
+                );
+            }
+        }
+        model.screws.normalize();
+    }
+
+    /// Rebuilds the per-Gaussian state for a new set of Gaussians: row `r`
+    /// of the result takes old row `rows[r]` when `Some`, zero moments when
+    /// `None` (a Gaussian created by densification). Step counts stay.
+    pub fn gather_gaussians(&mut self, rows: &[Option<u32>]) {
+        let n = self.len();
+        assert!(
+            rows.iter().flatten().all(|&i| (i as usize) < n),
+            "row index out of range"
+        );
+        self.means.gather(rows, 3);
+        self.quats.gather(rows, 4);
+        self.log_scales.gather(rows, 3);
+        self.opacity.gather(rows, 1);
+        self.sh.gather(rows, self.sh_stride);
+        self.part_logits.gather(rows, self.n_parts);
+    }
+
+    /// Keeps the Gaussian rows where `keep` is true, in order.
+    pub fn select_rows(&mut self, keep: &[bool]) {
+        assert_eq!(keep.len(), self.len(), "one flag per Gaussian");
+        let rows: Vec<Option<u32>> = (0..keep.len() as u32)
+            .filter(|&i| keep[i as usize])
+            .map(Some)
+            .collect();
+        self.gather_gaussians(&rows);
+    }
+
+    /// Appends `n` Gaussian rows with zero moments.
+    pub fn append_rows_zeroed(&mut self, n: usize) {
+        let rows: Vec<Option<u32>> = (0..self.len() as u32)
+            .map(Some)
+            .chain(std::iter::repeat_n(None, n))
+            .collect();
+        self.gather_gaussians(&rows);
+    }
+
+    /// Zeroes the moments of one group, keeping its step count (3DGS's
+    /// `replace_tensor_to_optimizer`, used by the opacity reset and the
+    /// official re-initialisation).
+    pub fn zero_moments(&mut self, group: Group) {
+        match group {
+            Group::Means => self.means.clear(),
+            Group::Quats => self.quats.clear(),
+            Group::LogScales => self.log_scales.clear(),
+            Group::Opacity => self.opacity.clear(),
+            Group::Sh => self.sh.clear(),
+            Group::PartLogits => self.part_logits.clear(),
+            Group::Screws => {
+                self.screw_w.clear();
+                self.screw_v.clear();
+            }
+            Group::Gamma => self.gamma.clear(),
+            Group::Angles => self.angles.clear(),
+        }
+    }
+
+    /// After the number of screws changed (screw pruning): re-creates the
+    /// screw, confidence, joint-angle and part-logit moments zeroed and
+    /// shaped like `model`, keeping the step counts, as the official code's
+    /// `replace_tensor_to_*optimizer` calls do. The Gaussian rows must
+    /// already match (drop removed Gaussians with [`Self::select_rows`]
+    /// first); the official code also zeroes the means, rotation and
+    /// opacity moments at that point ([`Self::zero_moments`]).
+    pub fn reset_screw_state(&mut self, model: &Model) {
+        let g = &model.gaussians;
+        assert_eq!(g.len(), self.len(), "Gaussian rows out of sync");
+        let ns = model.screws.len();
+        let k = model.n_configs();
+        self.n_parts = g.n_parts;
+        self.part_logits = Moments::zeros(g.part_logits.len());
+        self.screw_w = Moments::zeros(ns * 3);
+        self.screw_v = Moments::zeros(ns * 3);
+        self.gamma = Moments::zeros(ns);
+        self.angles = Moments::zeros(k * ns);
+        self.steps.angles.resize(k, 0);
+    }
+}
+
+/// Why an optimiser state file could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// The file could not be read or written.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// The file is not an optimiser state this version wrote.
+    #[error("not a valid optimiser state: {0}")]
+    Format(String),
+}
+
+/// First bytes of an optimiser state file (format version 1).
+const STATE_MAGIC: &[u8; 8] = b"SSOPT\0\x01\0";
+
+/// What the state file's JSON header holds; the arrays follow it.
+#[derive(Serialize, Deserialize)]
+struct StateHeader {
+    lr: LearningRates,
+    steps: StepCounts,
+    sh_stride: usize,
+    n_parts: usize,
+    /// Length of every array, in the order written.
+    lens: Vec<usize>,
+}
+
+/// Writes the optimiser state and the densification statistics to `path`
+/// (atomically: a temporary file, then a rename). The format is an 8-byte
+/// magic, a little-endian `u64` header length, a JSON header, then the raw
+/// little-endian arrays; it is compact for millions of Gaussians.
+pub fn save_state(
+    path: &std::path::Path,
+    opt: &ModelOptimizer,
+    stats: &crate::densify::DensifyStats,
+) -> Result<(), StateError> {
+    let f32s: [&[f32]; 16] = [
+        &opt.means.m,
+        &opt.means.v,
+        &opt.quats.m,
+        &opt.quats.v,
+        &opt.log_scales.m,
+        &opt.log_scales.v,
+        &opt.opacity.m,
+        &opt.opacity.v,
+        &opt.sh.m,
+        &opt.sh.v,
+        &opt.part_logits.m,
+        &opt.part_logits.v,
+        &opt.gamma.m,
+        &opt.gamma.v,
+        &opt.angles.m,
+        &opt.angles.v,
+    ];
+    let f64s: [&[f64]; 4] = [
+        &opt.screw_w.m,
+        &opt.screw_w.v,
+        &opt.screw_v.m,
+        &opt.screw_v.v,
+    ];
+    let mut lens: Vec<usize> = f32s.iter().map(|a| a.len()).collect();
+    lens.extend(f64s.iter().map(|a| a.len()));
+    lens.extend([
+        stats.grad_accum().len(),
+        stats.denom().len(),
+        stats.max_radii().len(),
+    ]);
+    let header = serde_json::to_vec(&StateHeader {
+        lr: opt.lr,
+        steps: opt.steps.clone(),
+        sh_stride: opt.sh_stride,
+        n_parts: opt.n_parts,
+        lens,
+    })
+    .map_err(|e| StateError::Format(e.to_string()))?;
+    let data: usize = f32s.iter().map(|a| a.len() * 4).sum::<usize>()
+        + f64s.iter().map(|a| a.len() * 8).sum::<usize>()
+        + stats.len() * 12;
+    let mut out = Vec::with_capacity(16 + header.len() + data);
+    out.extend_from_slice(STATE_MAGIC);
+    out.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    out.extend_from_slice(&header);
+    for a in f32s {
+        a.iter()
+            .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+    }
+    for a in f64s {
+        a.iter()
+            .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+    }
+    stats
+        .grad_accum()
+        .iter()
+        .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+    stats
+        .denom()
+        .iter()
+        .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+    stats
+        .max_radii()
+        .iter()
+        .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".tmp-{}", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    std::fs::write(&tmp, &out)?;
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+/// Reads a file written by [`save_state`].
+pub fn load_state(
+    path: &std::path::Path,
+) -> Result<(ModelOptimizer, crate::densify::DensifyStats), StateError> {
+    let bytes = std::fs::read(path)?;
+    let bad = |m: &str| StateError::Format(m.to_string());
+    if bytes.len() < 16 || &bytes[..8] != STATE_MAGIC {
+        return Err(bad("wrong magic number"));
+    }
+    let hlen = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
+    let hend = 16usize
+        .checked_add(hlen)
+        .filter(|&e| e <= bytes.len())
+        .ok_or_else(|| bad("truncated header"))?;
+    let h: StateHeader =
+        serde_json::from_slice(&bytes[16..hend]).map_err(|e| StateError::Format(e.to_string()))?;
+    if h.lens.len() != 23 {
+        return Err(bad("unexpected array count"));
+    }
+    let mut at = hend;
+    let mut take = |len: usize, size: usize| -> Result<&[u8], StateError> {
+        let end = len
+            .checked_mul(size)
+            .and_then(|b| b.checked_add(at))
+            .filter(|&e| e <= bytes.len())
+            .ok_or_else(|| bad("truncated arrays"))?;
+        let s = &bytes[at..end];
+        at = end;
+        Ok(s)
+    };
+    let mut f32s = Vec::with_capacity(16);
+    for &len in &h.lens[..16] {
+        let b = take(len, 4)?;
+        f32s.push(
+            b.chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                .collect::<Vec<f32>>(),
+        );
+    }
+    let mut f64s = Vec::with_capacity(4);
+    for &len in &h.lens[16..20] {
+        let b = take(len, 8)?;
+        f64s.push(
+            b.chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .collect::<Vec<f64>>(),
+        );
+    }
+    let grad_accum: Vec<f32> = take(h.lens[20], 4)?
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
+    let denom: Vec<u32> = take(h.lens[21], 4)?
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
+    let max_radii: Vec<f32> = take(h.lens[22], 4)?
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+        .collect();
+    if at != bytes.len() {
+        return Err(bad("trailing bytes"));
+    }
+    let mut f = f32s.into_iter();
+    let mut pair = || -> Result<Moments<f32>, StateError> {
+        let (m, v) = (f.next().expect("16 arrays"), f.next().expect("16 arrays"));
+        if m.len() != v.len() {
+            return Err(bad("moment lengths differ"));
+        }
+        Ok(Moments { m, v })
+    };
+    let (means, quats, log_scales, opacity) = (pair()?, pair()?, pair()?, pair()?);
+    let (sh, part_logits, gamma, angles) = (pair()?, pair()?, pair()?, pair()?);
+    let mut d = f64s.into_iter();
+    let mut pair64 = || -> Result<Moments<f64>, StateError> {
+        let (m, v) = (d.next().expect("4 arrays"), d.next().expect("4 arrays"));
+        if m.len() != v.len() {
+            return Err(bad("moment lengths differ"));
+        }
+        Ok(Moments { m, v })
+    };
+    let (screw_w, screw_v) = (pair64()?, pair64()?);
+    let n = opacity.m.len();
+    let consistent = means.m.len() == 3 * n
+        && quats.m.len() == 4 * n
+        && log_scales.m.len() == 3 * n
+        && sh.m.len() == h.sh_stride * n
+        && part_logits.m.len() == h.n_parts * n
+        && screw_w.m.len() == 3 * gamma.m.len()
+        && screw_v.m.len() == 3 * gamma.m.len()
+        && angles.m.len() == h.steps.angles.len() * gamma.m.len();
+    if !consistent {
+        return Err(bad("array shapes disagree"));
+    }
+    let stats = crate::densify::DensifyStats::from_parts(grad_accum, denom, max_radii)
+        .ok_or_else(|| bad("statistics lengths differ"))?;
+    let opt = ModelOptimizer {
+        lr: h.lr,
+        means,
+        quats,
+        log_scales,
+        opacity,
+        sh,
+        part_logits,
+        screw_w,
+        screw_v,
+        gamma,
+        angles,
+        sh_stride: h.sh_stride,
+        n_parts: h.n_parts,
+        steps: h.steps,
+    };
+    Ok((opt, stats))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use screwsplat_math::{Screw, ScrewKind};
+    use screwsplat_model::{JointAngles, PartGaussians, ScrewPrimitive, Screws};
+
+    /// A small model: `n` Gaussians, one revolute and one prismatic screw,
+    /// `k` configurations, SH degree 1 storage.
+    fn model(n: usize, k: usize) -> Model {
+        let screws = Screws {
+            items: vec![
+                ScrewPrimitive::new(
+                    Screw {
+                        kind: ScrewKind::Revolute,
+                        w: glam::DVec3::Z,
+                        v: glam::DVec3::new(0.1, 0.0, 0.0),
+                    },
+                    0.9,
+                ),
+                ScrewPrimitive::new(Screw::prismatic(glam::DVec3::X), 0.9),
+            ],
+        };
+        let mut g = PartGaussians::empty(4, 3);
+        for i in 0..n {
+            let x = i as f32 * 0.1;
+            g.push(
+                [x, -x, 0.5 * x],
+                [1.0, 0.0, 0.0, 0.0],
+                [-3.0; 3],
+                0.0,
+                &[0.1; 12],
+                &[0.0; 3],
+            );
+        }
+        Model {
+            angles: JointAngles::for_screws(k, &screws),
+            gaussians: g,
+            screws,
+            sh_degree: 0,
+        }
+    }
+
+    /// Gradients with a distinct non-zero value everywhere, for config `c`.
+    fn grads(m: &Model, c: usize) -> Grads {
+        let mut g = Grads::zeros(m);
+        let mut x = 0.01f32;
+        let mut next = || {
+            x = -(x * 1.3 + 0.007) % 1.0;
+            x
+        };
+        g.means
+            .as_flattened_mut()
+            .iter_mut()
+            .for_each(|v| *v = next());
+        g.quats
+            .as_flattened_mut()
+            .iter_mut()
+            .for_each(|v| *v = next());
+        g.log_scales
+            .as_flattened_mut()
+            .iter_mut()
+            .for_each(|v| *v = next());
+        g.opacity_logits.iter_mut().for_each(|v| *v = next());
+        g.sh.iter_mut().for_each(|v| *v = next());
+        g.part_logits.iter_mut().for_each(|v| *v = next());
+        g.screw_w
+            .as_flattened_mut()
+            .iter_mut()
+            .for_each(|v| *v = next() as f64);
+        g.screw_v
+            .as_flattened_mut()
+            .iter_mut()
+            .for_each(|v| *v = next() as f64);
+        g.gamma_logits.iter_mut().for_each(|v| *v = next());
+        let ns = m.screws.len();
+        for j in 0..ns {
+            g.angles_raw[c * ns + j] = next();
+        }
+        g.configs[c] = true;
+        g
+    }
+
+    #[test]
+    fn two_steps_match_torch_by_hand() {
+        // p = 1, lr = 0.01, g = 0.5 then -0.2.
+        // Step 1: m = 0.05, v = 2.5e-4; m^ = 0.5, v^ = 0.25:
+        //   p = 1 - 0.01 * 0.5 / (0.5 + 1e-15) = 0.99.
+        // Step 2: m = 0.05 + 0.1 (-0.2 - 0.05) = 0.025,
+        //   v = 0.999 * 2.5e-4 + 0.001 * 0.04 = 2.8975e-4,
+        //   p = 0.99 - (0.01 / 0.19) * 0.025 / (sqrt(2.8975e-4) / sqrt(0.001999) + 1e-15)
+        //     = 0.99 - 0.0526315789 * 0.025 / 0.3807197 = 0.9865439...
+        let mut p = [1.0f32];
+        let mut mo = Moments::zeros(1);
+        adam_f32(&mut p, &[0.5], mo.both(), &[0.01], 1);
+        assert!((p[0] - 0.99).abs() < 1e-7, "{}", p[0]);
+        assert!((mo.m[0] - 0.05).abs() < 1e-9 && (mo.v[0] - 2.5e-4).abs() < 1e-10);
+        adam_f32(&mut p, &[-0.2], mo.both(), &[0.01], 2);
+        assert!((mo.m[0] - 0.025).abs() < 1e-9, "{}", mo.m[0]);
+        assert!((mo.v[0] - 2.8975e-4).abs() < 1e-10, "{}", mo.v[0]);
+        let expected = 0.99 - (0.01 / 0.19) * 0.025 / ((2.8975e-4f64).sqrt() / 0.001999f64.sqrt());
+        assert!((expected - 0.986_543_9).abs() < 1e-6, "{expected}");
+        assert!(
+            (p[0] as f64 - expected).abs() < 1e-6,
+            "{} vs {expected}",
+            p[0]
+        );
+
+        // The same through the model optimiser, on an opacity logit.
+        let mut m = model(1, 1);
+        let mut opt = ModelOptimizer::new(
+            &m,
+            LearningRates {
+                opacity: 0.01,
+                ..LearningRates::default()
+            },
+        );
+        m.gaussians.opacity_logits[0] = 1.0;
+        let mut g = Grads::zeros(&m);
+        g.opacity_logits[0] = 0.5;
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        g.opacity_logits[0] = -0.2;
+        opt.step(&mut m, &g, 2, &Frozen::default());
+        assert!((m.gaussians.opacity_logits[0] as f64 - expected).abs() < 1e-6);
+        // eps = 1e-15: a zero-gradient row with zero moments stays put.
+        assert_eq!(m.gaussians.means[0], [0.0; 3]);
+    }
+
+    #[test]
+    fn f64_matches_f32_formula() {
+        let mut p = [1.0f64];
+        let mut mo = Moments::zeros(1);
+        adam_f64(&mut p, &[0.5], &mut mo, 0.01, 1);
+        adam_f64(&mut p, &[-0.2], &mut mo, 0.01, 2);
+        let expected = 0.99 - (0.01 / 0.19) * 0.025 / ((2.8975e-4f64).sqrt() / 0.001999f64.sqrt());
+        assert!((p[0] - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn means_lr_follows_3dgs() {
+        let lr = LearningRates {
+            spatial_scale: 2.0,
+            ..LearningRates::default()
+        };
+        let close = |a: f32, b: f64| ((a as f64 - b) / b).abs() < 1e-6;
+        assert!(close(lr.means_lr(0), 3.2e-4));
+        // Log-linear: the midpoint is the geometric mean.
+        assert!(close(
+            lr.means_lr(15_000),
+            2.0 * (1.6e-4f64 * 1.6e-6).sqrt()
+        ));
+        let t = 0.25f64;
+        let quarter = ((1.6e-4f64 * 2.0).ln() * (1.0 - t) + (1.6e-6f64 * 2.0).ln() * t).exp();
+        assert!(close(lr.means_lr(7_500), quarter));
+        assert!(close(lr.means_lr(30_000), 3.2e-6));
+        assert!(close(lr.means_lr(45_000), 3.2e-6));
+        // With no delay steps the delay multiplier has no effect.
+        let no_mult = LearningRates {
+            means_delay_mult: 1.0,
+            ..lr
+        };
+        assert_eq!(lr.means_lr(123), no_mult.means_lr(123));
+        // With delay steps it ramps from mult up to 1.
+        let delayed = LearningRates {
+            means_delay_steps: 100,
+            ..lr
+        };
+        assert!(close(delayed.means_lr(0), 3.2e-4 * 0.01));
+        let half = 0.01 + 0.99 * (0.25 * std::f64::consts::PI).sin();
+        let base = ((3.2e-4f64).ln() * (1.0 - 50.0 / 30_000.0)
+            + (3.2e-6f64).ln() * (50.0 / 30_000.0))
+            .exp();
+        assert!(close(delayed.means_lr(50), half * base));
+        assert_eq!(delayed.means_lr(200), lr.means_lr(200));
+    }
+
+    #[test]
+    fn frozen_groups_do_not_change() {
+        let mut m = model(5, 3);
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let frozen = Frozen {
+            screws: true,
+            angles: true,
+            gamma: true,
+            part_logits: true,
+        };
+        let before = m.clone();
+        let g = grads(&m, 1);
+        opt.step(&mut m, &g, 1, &frozen);
+        assert_eq!(m.screws, before.screws);
+        assert_eq!(m.angles, before.angles);
+        assert_eq!(m.gaussians.part_logits, before.gaussians.part_logits);
+        assert_ne!(m.gaussians.means, before.gaussians.means);
+        assert_ne!(m.gaussians.sh, before.gaussians.sh);
+        let s = opt.steps();
+        assert_eq!(
+            (s.gaussians, s.part_logits, s.screws, s.gamma),
+            (1, 0, 0, 0)
+        );
+        assert_eq!(s.angles, vec![0, 0, 0]);
+        // Unfrozen: everything moves.
+        opt.step(&mut m, &g, 2, &Frozen::default());
+        assert_ne!(m.screws, before.screws);
+        assert_ne!(m.gaussians.part_logits, before.gaussians.part_logits);
+        assert_eq!(opt.steps().part_logits, 1);
+    }
+
+    #[test]
+    fn only_rendered_configurations_step_their_angles() {
+        let mut m = model(3, 3);
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let g = grads(&m, 0);
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        let after0 = m.angles.raw.clone();
+        assert!(after0[0] != 0.0 && after0[1] != 0.0);
+        assert!(after0[2..].iter().all(|&x| x == 0.0));
+        // Config 0 has momentum but is not stepped while config 2 renders.
+        let g = grads(&m, 2);
+        opt.step(&mut m, &g, 2, &Frozen::default());
+        assert_eq!(m.angles.raw[..2], after0[..2]);
+        assert_eq!(m.angles.raw[2..4], [0.0, 0.0]);
+        assert!(m.angles.raw[4] != 0.0);
+        assert_eq!(opt.steps().angles, vec![1, 0, 1]);
+    }
+
+    #[test]
+    fn zero_gradient_rows_keep_moving_with_their_moments() {
+        let mut m = model(2, 1);
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let g = grads(&m, 0);
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        let q = m.gaussians.log_scales.clone();
+        let zero = Grads::zeros(&m);
+        opt.step(&mut m, &zero, 2, &Frozen::default());
+        assert_ne!(m.gaussians.log_scales, q);
+    }
+
+    #[test]
+    fn fixed_confidence_is_never_updated_and_screws_stay_unit() {
+        let mut m = model(4, 2);
+        m.screws.items[1] = ScrewPrimitive::fixed(Screw::prismatic(glam::DVec3::Y));
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let g0 = m.screws.items[0].gamma_logit;
+        for step in 1..=20 {
+            let mut g = grads(&m, step % 2);
+            g.gamma_logits.fill(0.0);
+            g.add_gamma(&[0.3, 0.3]);
+            // Large gradients, so an unprojected step would leave the sphere.
+            g.screw_w.iter_mut().for_each(|w| *w = [5.0, -3.0, 1.0]);
+            g.screw_v.iter_mut().for_each(|v| *v = [-2.0, 4.0, 1.0]);
+            opt.step(&mut m, &g, step as u64, &Frozen::default());
+            assert_eq!(m.screws.items[1].gamma_logit, 0.0);
+            assert_eq!(m.screws.gamma(1), 1.0);
+            let r = m.screws.screw(0);
+            assert!((r.w.length() - 1.0).abs() < 1e-12);
+            assert!(r.w.dot(r.v).abs() < 1e-12);
+            let p = m.screws.screw(1);
+            assert!((p.v.length() - 1.0).abs() < 1e-12 && p.w == glam::DVec3::ZERO);
+        }
+        assert!(m.screws.items[0].gamma_logit < g0);
+        assert_eq!(opt.gamma.m[1], 0.0);
+    }
+
+    #[test]
+    fn grads_accumulate() {
+        let m = model(3, 2);
+        let a = grads(&m, 0);
+        let b = grads(&m, 1);
+        let mut s = a.clone();
+        s += &b;
+        assert_eq!(s.configs, vec![true, true]);
+        assert_eq!(s.means[1][2], a.means[1][2] + b.means[1][2]);
+        assert_eq!(s.angles_raw[3], b.angles_raw[3]);
+        let mg = ModelGrads {
+            means: a.means.clone(),
+            quats: a.quats.clone(),
+            log_scales: a.log_scales.clone(),
+            opacity_logits: a.opacity_logits.clone(),
+            sh: a.sh.clone(),
+            part_logits: a.part_logits.clone(),
+            screw_w: a.screw_w.clone(),
+            screw_v: a.screw_v.clone(),
+            gamma_logits: a.gamma_logits.clone(),
+            config: 1,
+            angles_raw: vec![0.5, -0.5],
+        };
+        let mut f = Grads::from_model_grads(&mg, 2);
+        assert_eq!(f.configs, vec![false, true]);
+        assert_eq!(f.angles_raw, vec![0.0, 0.0, 0.5, -0.5]);
+        f.add_model_grads(&mg);
+        assert_eq!(f.angles_raw, vec![0.0, 0.0, 1.0, -1.0]);
+        assert_eq!(f.sh[5], 2.0 * a.sh[5]);
+    }
+
+    #[test]
+    fn rows_follow_structural_edits() {
+        let mut m = model(4, 1);
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let g = grads(&m, 0);
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        let old = opt.clone();
+        opt.gather_gaussians(&[Some(2), None, Some(0)]);
+        assert_eq!(opt.len(), 3);
+        assert_eq!(opt.sh.m[..12], old.sh.m[24..36]);
+        assert!(opt.sh.v[12..24].iter().all(|&x| x == 0.0));
+        assert_eq!(opt.part_logits.v[6..9], old.part_logits.v[0..3]);
+        assert_eq!(opt.means.m[..3], old.means.m[6..9]);
+        assert_eq!(opt.steps(), old.steps());
+        opt.append_rows_zeroed(2);
+        opt.select_rows(&[true, false, true, true, false]);
+        assert_eq!(opt.len(), 3);
+        assert_eq!(opt.quats.m[4..8], old.quats.m[0..4]);
+        assert!(opt.quats.m[8..].iter().all(|&x| x == 0.0));
+
+        // Fewer screws: screw-side state re-created, Gaussian rows kept.
+        let mut m = model(4, 2);
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let g = grads(&m, 0);
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        let sh = opt.sh.clone();
+        m.prune_screws(0.1, 10.0, -1.0); // drops the revolute screw only
+        opt.select_rows(&[true; 4]);
+        assert!(opt.check_shapes(&m).is_err());
+        opt.reset_screw_state(&m);
+        opt.check_shapes(&m).unwrap();
+        assert_eq!(opt.sh, sh);
+        assert!(opt.part_logits.m.iter().all(|&x| x == 0.0));
+        let g = grads(&m, 1);
+        opt.step(&mut m, &g, 2, &Frozen::default());
+    }
+
+    #[test]
+    fn state_round_trips() {
+        let mut m = model(5, 2);
+        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
+        let g = grads(&m, 1);
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        let mut stats = crate::densify::DensifyStats::new(5);
+        let map = screwsplat_model::ReplicaMap {
+            source: vec![0, 2, 4],
+            part: vec![0; 3],
+        };
+        stats.accumulate(&map, &[0.1, 0.2, 0.3], &[3, 0, 7]);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("state.opt");
+        save_state(&path, &opt, &stats).unwrap();
+        let (o2, s2) = load_state(&path).unwrap();
+        assert_eq!(o2, opt);
+        assert_eq!(s2, stats);
+        o2.check_shapes(&m).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes.pop();
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(matches!(load_state(&path), Err(StateError::Format(_))));
+        std::fs::write(&path, b"nonsense").unwrap();
+        assert!(load_state(&path).is_err());
+    }
+}

@@ -1,0 +1,212 @@
+//! The training configuration: one type that is the command line, the saved
+//! configuration of a run and its documentation. Every number of the
+//! official schedule is a default here.
+
+use clap::{Args, ValueEnum};
+use serde::{Deserialize, Serialize};
+
+/// A named schedule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Preset {
+    /// The official schedule: 30,000 steps.
+    Paper,
+    /// The official schedule scaled down in proportion for two CPU cores.
+    Fast,
+}
+
+/// ScrewSpawn ablation: one screw of a known type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spawn {
+    /// One revolute screw.
+    Revolute,
+    /// One prismatic screw.
+    Prismatic,
+}
+
+/// Everything that shapes a fit. Step counts are those of the paper preset;
+/// [`TrainConfig::resolved`] scales them for other presets.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Schedule preset; step counts below are for `paper` and are scaled
+    /// for `fast` unless given explicitly.
+    #[arg(long, value_enum, default_value_t = Preset::Fast, help_heading = "Schedule")]
+    pub preset: Preset,
+    /// Total optimisation steps (default: 30000 for paper, 4000 for fast).
+    #[arg(long, help_heading = "Schedule")]
+    pub iterations: Option<u64>,
+    /// Seed for every random choice.
+    #[arg(long, default_value_t = 0, help_heading = "Schedule")]
+    pub seed: u64,
+    /// Parsimony weight beta.
+    #[arg(long, default_value_t = 0.002, help_heading = "Loss")]
+    pub beta: f32,
+    /// Weight of D-SSIM in the image loss.
+    #[arg(long, default_value_t = 0.2, help_heading = "Loss")]
+    pub lambda_dssim: f32,
+    /// ScrewSpawn ablation: one screw of this type, confidence fixed at 1, no parsimony.
+    #[arg(long, value_enum, help_heading = "Model")]
+    pub spawn: Option<Spawn>,
+    /// Initial number of Gaussians.
+    #[arg(long, default_value_t = 10_000, help_heading = "Model")]
+    pub init_gaussians: usize,
+    /// Initial Gaussians are uniform in [-e, e]^3.
+    #[arg(long, default_value_t = 0.5, help_heading = "Model")]
+    pub init_extent: f32,
+    /// Revolute screw primitives at the start.
+    #[arg(long, default_value_t = 8, help_heading = "Model")]
+    pub revolute_screws: usize,
+    /// Prismatic screw primitives at the start.
+    #[arg(long, default_value_t = 8, help_heading = "Model")]
+    pub prismatic_screws: usize,
+    /// Highest SH degree.
+    #[arg(long, default_value_t = 3, help_heading = "Model")]
+    pub sh_degree: u32,
+    /// Raise the SH degree every this many steps (paper preset).
+    #[arg(long, default_value_t = 1000, help_heading = "Schedule")]
+    pub sh_every: u64,
+    /// Densify from this step (paper preset).
+    #[arg(long, default_value_t = 500, help_heading = "Densification")]
+    pub densify_from: u64,
+    /// Densify until this step (paper preset).
+    #[arg(long, default_value_t = 15_000, help_heading = "Densification")]
+    pub densify_until: u64,
+    /// Densify every this many steps (paper preset).
+    #[arg(long, default_value_t = 100, help_heading = "Densification")]
+    pub densify_every: u64,
+    /// Reset opacities every this many steps (paper preset).
+    #[arg(long, default_value_t = 3000, help_heading = "Densification")]
+    pub opacity_reset_every: u64,
+    /// Positional gradient threshold for densification.
+    #[arg(long, default_value_t = 0.0006, help_heading = "Densification")]
+    pub grad_threshold: f32,
+    /// Scene extent used by densification and the position learning rate.
+    #[arg(long, default_value_t = 2.0, help_heading = "Densification")]
+    pub scene_extent: f32,
+    /// Periodic re-initialisation steps (paper preset).
+    #[arg(long, value_delimiter = ',', default_values_t = [1500u64, 4500, 7500, 10500], help_heading = "Screws")]
+    pub reinit_at: Vec<u64>,
+    /// Screw pruning step; screws and angles are frozen after it (paper preset).
+    #[arg(long, default_value_t = 20_001, help_heading = "Screws")]
+    pub screw_prune_at: u64,
+    /// Screws at or below this confidence are pruned, and not rendered while training.
+    #[arg(long, default_value_t = 0.1, help_heading = "Screws")]
+    pub min_confidence: f32,
+    /// Revolute screws whose angle range is at or below this (rad) are pruned.
+    #[arg(long, default_value_t = 0.1, help_heading = "Screws")]
+    pub min_range_revolute: f64,
+    /// Prismatic screws whose range is at or below this (scene units) are pruned.
+    #[arg(long, default_value_t = 0.03, help_heading = "Screws")]
+    pub min_range_prismatic: f64,
+    /// Write a checkpoint every this many steps.
+    #[arg(long, default_value_t = 500, help_heading = "Output")]
+    pub checkpoint_every: u64,
+    /// Log a record every this many steps.
+    #[arg(long, default_value_t = 50, help_heading = "Output")]
+    pub log_every: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            preset: Preset::Fast,
+            iterations: None,
+            seed: 0,
+            beta: 0.002,
+            lambda_dssim: 0.2,
+            spawn: None,
+            init_gaussians: 10_000,
+            init_extent: 0.5,
+            revolute_screws: 8,
+            prismatic_screws: 8,
+            sh_degree: 3,
+            sh_every: 1000,
+            densify_from: 500,
+            densify_until: 15_000,
+            densify_every: 100,
+            opacity_reset_every: 3000,
+            grad_threshold: 0.0006,
+            scene_extent: 2.0,
+            reinit_at: vec![1500, 4500, 7500, 10500],
+            screw_prune_at: 20_001,
+            min_confidence: 0.1,
+            min_range_revolute: 0.1,
+            min_range_prismatic: 0.03,
+            checkpoint_every: 500,
+            log_every: 50,
+        }
+    }
+}
+
+/// Steps of the paper's schedule.
+pub const PAPER_ITERATIONS: u64 = 30_000;
+/// Steps of the fast preset.
+pub const FAST_ITERATIONS: u64 = 4_000;
+
+/// The schedule with every step count in absolute steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    /// Total steps.
+    pub iterations: u64,
+    /// SH degree raise period.
+    pub sh_every: u64,
+    /// Densification start.
+    pub densify_from: u64,
+    /// Densification end.
+    pub densify_until: u64,
+    /// Densification period.
+    pub densify_every: u64,
+    /// Opacity reset period.
+    pub opacity_reset_every: u64,
+    /// Re-initialisation steps.
+    pub reinit_at: Vec<u64>,
+    /// Screw pruning step.
+    pub screw_prune_at: u64,
+}
+
+impl TrainConfig {
+    /// Step counts for this preset: the paper's schedule scaled by
+    /// `iterations / 30000`, so every phase keeps its share of the run.
+    pub fn resolved(&self) -> Schedule {
+        let iterations = self.iterations.unwrap_or(match self.preset {
+            Preset::Paper => PAPER_ITERATIONS,
+            Preset::Fast => FAST_ITERATIONS,
+        });
+        let f = iterations as f64 / PAPER_ITERATIONS as f64;
+        let s = |v: u64| ((v as f64 * f).round() as u64).max(1);
+        Schedule {
+            iterations,
+            sh_every: s(self.sh_every),
+            densify_from: s(self.densify_from),
+            densify_until: s(self.densify_until),
+            densify_every: s(self.densify_every),
+            opacity_reset_every: s(self.opacity_reset_every),
+            reinit_at: self.reinit_at.iter().map(|&v| s(v)).collect(),
+            screw_prune_at: s(self.screw_prune_at),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_schedule_is_unscaled_and_fast_is_proportional() {
+        let mut c = TrainConfig {
+            preset: Preset::Paper,
+            ..TrainConfig::default()
+        };
+        let p = c.resolved();
+        assert_eq!(p.iterations, 30_000);
+        assert_eq!(p.reinit_at, vec![1500, 4500, 7500, 10500]);
+        assert_eq!(p.screw_prune_at, 20_001);
+        c.preset = Preset::Fast;
+        c.iterations = Some(3000);
+        let f = c.resolved();
+        assert_eq!(f.reinit_at, vec![150, 450, 750, 1050]);
+        assert_eq!(f.densify_every, 10);
+        assert_eq!(f.screw_prune_at, 2000);
+    }
+}

@@ -1,0 +1,434 @@
+//! The training loop: the official schedule over a dataset, with
+//! checkpoints, a log of curves and NaN detection.
+
+use crate::adam::{Frozen, Grads, LearningRates, ModelOptimizer};
+use crate::config::{Schedule, Spawn, TrainConfig};
+use crate::densify::{DensifyConfig, DensifyStats, densify_and_prune, reset_opacity};
+use crate::log::LogRecord;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use screwsplat_data::Dataset;
+use screwsplat_math::{Camera, ScrewKind};
+use screwsplat_model::{JointAngles, Model, ReplicateOptions, ScrewPrimitive, Screws};
+use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Errors of a fit.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// The dataset cannot be fitted.
+    #[error("{0}")]
+    Dataset(String),
+    /// A value became NaN or infinite.
+    #[error(
+        "step {step}: {what} became non-finite; the last checkpoint (step {checkpoint}) is intact"
+    )]
+    NonFinite {
+        /// Step at which it happened.
+        step: u64,
+        /// Which parameter group or value.
+        what: String,
+        /// Step of the last checkpoint written.
+        checkpoint: u64,
+    },
+    /// Rendering failed.
+    #[error("step {step}: rendering failed: {message}")]
+    Render {
+        /// Step.
+        step: u64,
+        /// The renderer's message.
+        message: String,
+    },
+    /// Reading or writing run files failed.
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Phase of the schedule a step belongs to.
+pub fn phase(s: &Schedule, step: u64) -> &'static str {
+    if step >= s.screw_prune_at {
+        "fine-tune"
+    } else if step < s.densify_until {
+        "densify"
+    } else {
+        "refine"
+    }
+}
+
+/// What the loop reports after each step.
+#[derive(Debug, Clone)]
+pub struct StepInfo {
+    /// Steps done.
+    pub step: u64,
+    /// Total steps.
+    pub total: u64,
+    /// Loss of the step.
+    pub loss: f32,
+    /// PSNR of the step's render (dB).
+    pub psnr: f32,
+    /// Part-aware Gaussians.
+    pub gaussians: usize,
+    /// Screws with confidence above the rendering threshold, as `r`/`p`.
+    pub confident: String,
+}
+
+/// Trainable state of a run.
+pub struct Trainer<'a> {
+    /// The dataset.
+    pub dataset: &'a Dataset,
+    /// Configuration.
+    pub config: TrainConfig,
+    /// Resolved schedule.
+    pub schedule: Schedule,
+    /// The model.
+    pub model: Model,
+    /// The optimiser.
+    pub optimizer: ModelOptimizer,
+    /// Densification statistics.
+    pub stats: DensifyStats,
+    /// Next step to run.
+    pub step: u64,
+    /// Rasterizer settings (white background).
+    pub raster: RasterConfig,
+    frames: Vec<(usize, usize)>,
+    backend: CpuBackend,
+    /// Sum of losses and PSNRs since the last log record.
+    window: (f64, f64, f64, u64),
+}
+
+/// Seeded generator for a purpose and step, so that nothing random has to
+/// be saved in a checkpoint.
+fn rng_for(seed: u64, purpose: u64, index: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed ^ purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    r.set_stream(index);
+    r
+}
+
+/// The image of a frame composited over white, `[y][x][c]` in `[0, 1]`.
+pub(crate) fn target_rgb(img: &image::RgbaImage) -> Vec<f32> {
+    let mut out = Vec::with_capacity((img.width() * img.height() * 3) as usize);
+    for p in img.pixels() {
+        let a = p.0[3] as f32 / 255.0;
+        for c in 0..3 {
+            out.push(p.0[c] as f32 / 255.0 * a + (1.0 - a));
+        }
+    }
+    out
+}
+
+impl<'a> Trainer<'a> {
+    /// A fresh run.
+    pub fn new(dataset: &'a Dataset, config: TrainConfig) -> Result<Self, TrainError> {
+        let k = dataset.configurations.len();
+        if k < 2 {
+            return Err(TrainError::Dataset(format!(
+                "the dataset has {k} configuration(s): at least 2 are needed to see any motion"
+            )));
+        }
+        let schedule = config.resolved();
+        let sh_coeffs = ((config.sh_degree + 1) * (config.sh_degree + 1)) as usize;
+        let (nr, np) = match config.spawn {
+            None => (config.revolute_screws, config.prismatic_screws),
+            Some(Spawn::Revolute) => (1, 0),
+            Some(Spawn::Prismatic) => (0, 1),
+        };
+        let mut model = Model::init(
+            config.init_gaussians,
+            config.init_extent,
+            nr,
+            np,
+            k,
+            sh_coeffs,
+            config.seed,
+        );
+        if config.spawn.is_some() {
+            let items: Vec<ScrewPrimitive> = model
+                .screws
+                .items
+                .iter()
+                .map(|s| ScrewPrimitive::fixed(s.screw()))
+                .collect();
+            model.screws = Screws { items };
+            model.angles = JointAngles::for_screws(k, &model.screws);
+        }
+        let lr = LearningRates {
+            spatial_scale: config.scene_extent,
+            means_max_steps: schedule.iterations,
+            ..LearningRates::default()
+        };
+        let optimizer = ModelOptimizer::new(&model, lr);
+        let stats = DensifyStats::new(model.gaussians.len());
+        let frames = dataset
+            .configurations
+            .iter()
+            .enumerate()
+            .flat_map(|(ci, c)| (0..c.frames.len()).map(move |fi| (ci, fi)))
+            .collect();
+        Ok(Self {
+            dataset,
+            config,
+            schedule,
+            model,
+            optimizer,
+            stats,
+            step: 0,
+            raster: RasterConfig {
+                background: [1.0; 3],
+                ..RasterConfig::default()
+            },
+            frames,
+            backend: CpuBackend::default(),
+            window: (0.0, 0.0, 0.0, 0),
+        })
+    }
+
+    /// The (configuration, frame) trained at `step`: a fresh permutation of
+    /// all training images every epoch, as 3DGS's viewpoint stack.
+    fn frame_at(&self, step: u64) -> (usize, usize) {
+        let n = self.frames.len() as u64;
+        let epoch = step / n;
+        let mut order: Vec<usize> = (0..self.frames.len()).collect();
+        order.shuffle(&mut rng_for(self.config.seed, 1, epoch));
+        self.frames[order[(step % n) as usize]]
+    }
+
+    fn frozen(&self) -> Frozen {
+        let after_prune = self.step >= self.schedule.screw_prune_at;
+        Frozen {
+            screws: after_prune,
+            angles: after_prune,
+            gamma: after_prune || self.config.spawn.is_some(),
+            part_logits: false,
+        }
+    }
+
+    fn replicate_options(&self) -> ReplicateOptions {
+        ReplicateOptions {
+            active_gamma: self.config.min_confidence,
+            min_alpha: self.raster.alpha_min,
+            sh_degree: self.model.sh_degree,
+        }
+    }
+
+    /// Runs one step and returns its loss and PSNR.
+    pub fn step_once(&mut self) -> Result<(f32, f32), TrainError> {
+        let step = self.step;
+        let s = &self.schedule;
+        if step > 0 && step % s.sh_every == 0 && self.model.sh_degree < self.config.sh_degree {
+            self.model.sh_degree += 1;
+        }
+        let (ci, fi) = self.frame_at(step);
+        let frame = &self.dataset.configurations[ci].frames[fi];
+        let cam: Camera = frame.camera;
+        let (w, h) = (
+            cam.intrinsics.width as usize,
+            cam.intrinsics.height as usize,
+        );
+        let target = target_rgb(&frame.image);
+        let ropts = self.replicate_options();
+        let m = &self.model;
+        let (gs, map, cache) =
+            screwsplat_model::replicate(&m.gaussians, &m.screws, &m.angles, ci, &ropts);
+        let render_err = |e: screwsplat_render::RenderError| TrainError::Render {
+            step,
+            message: e.to_string(),
+        };
+        let fwd = self
+            .backend
+            .forward(&gs, &cam, &self.raster)
+            .map_err(render_err)?;
+        let (loss, dimg) = loss_and_grad(&fwd.images.rgb, &target, w, h, self.config.lambda_dssim)
+            .map_err(render_err)?;
+        let mse: f64 = fwd
+            .images
+            .rgb
+            .iter()
+            .zip(&target)
+            .map(|(a, b)| ((a - b) as f64).powi(2))
+            .sum::<f64>()
+            / target.len() as f64;
+        let psnr = (-10.0 * mse.max(1e-12).log10()) as f32;
+        if !loss.is_finite() {
+            return Err(self.non_finite("the image loss"));
+        }
+        let g = self
+            .backend
+            .backward(
+                &gs,
+                &cam,
+                &self.raster,
+                &fwd,
+                &ImageGrads {
+                    rgb: &dimg,
+                    alpha: None,
+                    depth: None,
+                },
+            )
+            .map_err(render_err)?;
+        let mg =
+            screwsplat_model::backward(&m.gaussians, &m.screws, &m.angles, ci, &map, &cache, &g);
+        let mut grads = Grads::from_model_grads(&mg, m.n_configs());
+        let mut total = loss;
+        if self.config.spawn.is_none() && step < s.screw_prune_at {
+            let (p, dg) = screwsplat_model::parsimony(&m.screws, self.config.beta);
+            total += p;
+            grads.add_gamma(&dg);
+        }
+        if let Some(what) = grads.first_non_finite() {
+            return Err(self.non_finite(&format!("the gradient of {what}")));
+        }
+        if step < s.densify_until {
+            self.stats.accumulate(&map, &g.grad2d_norm, &fwd.radii);
+        }
+        let frozen = self.frozen();
+        self.optimizer.step(&mut self.model, &grads, step, &frozen);
+        self.step += 1;
+        self.after_step()?;
+        self.window.0 += total as f64;
+        self.window.1 += psnr as f64;
+        self.window.3 += 1;
+        Ok((total, psnr))
+    }
+
+    fn non_finite(&self, what: &str) -> TrainError {
+        TrainError::NonFinite {
+            step: self.step,
+            what: what.to_string(),
+            checkpoint: self.last_checkpoint(),
+        }
+    }
+
+    fn last_checkpoint(&self) -> u64 {
+        let e = self.config.checkpoint_every.max(1);
+        (self.step / e) * e
+    }
+
+    /// Structural operations due after the step just taken (`self.step`
+    /// steps are done).
+    fn after_step(&mut self) -> Result<(), TrainError> {
+        let done = self.step;
+        let s = self.schedule.clone();
+        let dcfg = DensifyConfig {
+            grad_threshold: self.config.grad_threshold,
+            scene_extent: self.config.scene_extent,
+            ..DensifyConfig::default()
+        };
+        if done < s.densify_until && done > s.densify_from && done % s.densify_every == 0 {
+            let prune_big = done > s.opacity_reset_every;
+            let mut rng = rng_for(self.config.seed, 2, done);
+            densify_and_prune(
+                &mut self.model,
+                &mut self.optimizer,
+                &self.stats,
+                &dcfg,
+                prune_big,
+                &mut rng,
+            );
+            self.stats = DensifyStats::new(self.model.gaussians.len());
+        }
+        // 3DGS also resets once at the start of densification when the
+        // background is white, so early floaters cannot hide the object.
+        if done < s.densify_until
+            && (done % s.opacity_reset_every == 0 || done == s.densify_from)
+        {
+            reset_opacity(&mut self.model, &mut self.optimizer, 0.01);
+        }
+        if self.config.spawn.is_none() && s.reinit_at.contains(&done) {
+            let m = self.model.median_configuration();
+            self.model.repose(m);
+            self.model.reset_parts(0.9);
+            self.optimizer.reset_screw_state(&self.model);
+        }
+        if done == s.screw_prune_at {
+            self.model.prune_screws(
+                self.config.min_confidence,
+                self.config.min_range_revolute,
+                self.config.min_range_prismatic,
+            );
+            self.optimizer =
+                ModelOptimizer::new(&self.model, self.optimizer.learning_rates().clone());
+            self.stats = DensifyStats::new(self.model.gaussians.len());
+        }
+        Ok(())
+    }
+
+    /// Confident screws as a short string, e.g. `r0 p9`.
+    pub fn confident(&self) -> String {
+        (0..self.model.screws.len())
+            .filter(|&j| self.model.screws.gamma(j) > self.config.min_confidence)
+            .map(|j| {
+                let k = match self.model.screws.items[j].kind {
+                    ScrewKind::Revolute => 'r',
+                    ScrewKind::Prismatic => 'p',
+                };
+                format!("{k}{j}")
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    /// A log record averaging the steps since the previous one.
+    pub fn take_record(&mut self, started: &Instant, steps_per_second: f32) -> LogRecord {
+        let n = self.window.3.max(1) as f64;
+        let rec = LogRecord {
+            step: self.step,
+            loss: (self.window.0 / n) as f32,
+            l1: 0.0,
+            ssim: 0.0,
+            psnr: (self.window.1 / n) as f32,
+            gaussians: self.model.gaussians.len(),
+            confidences: (0..self.model.screws.len())
+                .map(|j| self.model.screws.gamma(j))
+                .collect(),
+            screw_kinds: self
+                .model
+                .screws
+                .items
+                .iter()
+                .map(|s| match s.kind {
+                    ScrewKind::Revolute => "revolute".to_string(),
+                    ScrewKind::Prismatic => "prismatic".to_string(),
+                })
+                .collect(),
+            seconds: started.elapsed().as_secs_f64(),
+            phase: phase(&self.schedule, self.step).to_string(),
+            steps_per_second,
+        };
+        self.window = (0.0, 0.0, 0.0, 0);
+        rec
+    }
+}
+
+/// Where run files go.
+pub fn run_paths(run: &Path) -> RunPaths {
+    RunPaths {
+        model: run.join("model.ssm"),
+        checkpoint: run.join("checkpoint.ssm"),
+        optimizer: run.join("checkpoint.opt"),
+        report: run.join("report.json"),
+        log: run.join("train_log.jsonl"),
+        curves: run.join("curves.png"),
+        config: run.join("config.json"),
+    }
+}
+
+/// Files of a run folder.
+#[derive(Debug, Clone)]
+pub struct RunPaths {
+    /// The final model.
+    pub model: PathBuf,
+    /// The latest checkpoint of the model.
+    pub checkpoint: PathBuf,
+    /// The optimiser state of that checkpoint.
+    pub optimizer: PathBuf,
+    /// The report.
+    pub report: PathBuf,
+    /// Training curves, one JSON record per line.
+    pub log: PathBuf,
+    /// A plot of the curves.
+    pub curves: PathBuf,
+    /// The configuration of the run.
+    pub config: PathBuf,
+}

@@ -1,0 +1,16 @@
+//! Fitting the ScrewSplat model to a dataset: Adam per parameter group,
+//! 3DGS densification and pruning, the official schedule (re-initialisation,
+//! screw pruning, fine-tuning), checkpoints, logs and reports.
+
+pub mod adam;
+pub mod config;
+pub mod densify;
+pub mod fit;
+pub mod log;
+pub mod report;
+pub mod run;
+
+pub use config::{Preset, Schedule, Spawn, TrainConfig};
+pub use fit::{StepInfo, TrainError, Trainer};
+pub use report::{JointReport, RunReport};
+pub use run::{FitOptions, fit};
