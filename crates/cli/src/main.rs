@@ -4,11 +4,11 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use screwsplat_data::{Dataset, read_dataset, summary, write_dataset};
-use screwsplat_train::{FitOptions, RunReport, TrainConfig};
 use screwsplat_scene::builtin;
 use screwsplat_synth::{
     ConfigMode, ObjectSource, SynthOptions, contact_sheet, load_object, synthesize,
 };
+use screwsplat_train::{FitOptions, RunReport, TrainConfig};
 use std::path::{Path, PathBuf};
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
@@ -145,7 +145,15 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Fit(a) => {
             let ds = read_dataset(&a.dataset)?;
-            let rep = fit_dataset(&ds, &a.dataset, &a.out, a.train.clone(), a.resume, a.force, cli.quiet)?;
+            let rep = fit_dataset(
+                &ds,
+                &a.dataset,
+                &a.out,
+                a.train.clone(),
+                a.resume,
+                a.force,
+                cli.quiet,
+            )?;
             print_joints(&rep, &ds);
             Ok(())
         }
@@ -275,11 +283,9 @@ fn fit_dataset(
     } else {
         let pb = ProgressBar::new(total);
         pb.set_style(
-            ProgressStyle::with_template(
-                "fit [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
+            ProgressStyle::with_template("fit [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
         );
         pb
     };
@@ -317,12 +323,25 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     for (i, j) in rep.joints.iter().enumerate() {
         println!(
             "  [{i}] {:9} axis [{:7.4} {:7.4} {:7.4}] origin [{:7.4} {:7.4} {:7.4}] confidence {:.3}",
-            j.kind, j.axis[0], j.axis[1], j.axis[2], j.origin[0], j.origin[1], j.origin[2], j.confidence
+            j.kind,
+            j.axis[0],
+            j.axis[1],
+            j.axis[2],
+            j.origin[0],
+            j.origin[1],
+            j.origin[2],
+            j.confidence
         );
         let vals: Vec<String> = j
             .angles
             .iter()
-            .map(|a| if j.kind == "revolute" { format!("{:.2} deg", a.to_degrees()) } else { format!("{a:.4}") })
+            .map(|a| {
+                if j.kind == "revolute" {
+                    format!("{:.2} deg", a.to_degrees())
+                } else {
+                    format!("{a:.4}")
+                }
+            })
             .collect();
         println!("      values: {}", vals.join(", "));
     }
@@ -357,7 +376,9 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
                 let (ve_s, pos) = if g.kind == screwsplat_data::JointType::Revolute {
                     (
                         format!("{:.2} deg", ve.to_degrees()),
-                        m.position_error.map(|p| format!(", position error {:.1} mm", p * 1000.0)).unwrap_or_default(),
+                        m.position_error
+                            .map(|p| format!(", position error {:.1} mm", p * 1000.0))
+                            .unwrap_or_default(),
                     )
                 } else {
                     (format!("{:.1} mm", ve * 1000.0), String::new())

@@ -121,9 +121,8 @@ pub fn hungarian(cost: &[Vec<f64>]) -> Vec<Option<usize>> {
         }
     }
     let mut out = vec![None; rows];
-    for j in 1..=n {
-        let i = p[j];
-        if i >= 1 && i <= rows && j <= cols {
+    for (j, &i) in p.iter().enumerate().skip(1) {
+        if (1..=rows).contains(&i) && j <= cols {
             out[i - 1] = Some(j - 1);
         }
     }
@@ -234,7 +233,10 @@ mod tests {
             point: DVec3::ZERO,
         };
         let truth = [l(true, DVec3::Z), l(false, DVec3::X), l(false, DVec3::Y)];
-        let rec = [l(false, DVec3::new(0.0, 1.0, 0.01)), l(true, DVec3::new(0.01, 0.0, 1.0))];
+        let rec = [
+            l(false, DVec3::new(0.0, 1.0, 0.01)),
+            l(true, DVec3::new(0.01, 0.0, 1.0)),
+        ];
         let m = match_joints(&truth, &rec);
         assert_eq!(m[0].recovered, Some(1));
         assert_eq!(m[2].recovered, Some(0));
@@ -245,7 +247,11 @@ mod tests {
 
     #[test]
     fn hungarian_finds_the_optimum() {
-        let c = vec![vec![4.0, 1.0, 3.0], vec![2.0, 0.0, 5.0], vec![3.0, 2.0, 2.0]];
+        let c = vec![
+            vec![4.0, 1.0, 3.0],
+            vec![2.0, 0.0, 5.0],
+            vec![3.0, 2.0, 2.0],
+        ];
         let a = hungarian(&c);
         let total: f64 = a.iter().enumerate().map(|(r, c_)| c[r][c_.unwrap()]).sum();
         assert_eq!(total, 5.0);

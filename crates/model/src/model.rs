@@ -9,6 +9,15 @@ use rand_chacha::ChaCha8Rng;
 use screwsplat_math::ScrewKind;
 use serde::{Deserialize, Serialize};
 
+/// Applies a rigid motion to Gaussian `i` (centre and orientation).
+fn move_gaussian(g: &mut PartGaussians, i: usize, t: &screwsplat_math::Rigid) {
+    let mu = DVec3::from_array(g.means[i].map(f64::from));
+    g.means[i] = t.transform_point(mu).as_vec3().to_array();
+    let q = g.quats[i].map(f64::from);
+    let out = DQuat::from_mat3(&t.rotation) * DQuat::from_xyzw(q[1], q[2], q[3], q[0]);
+    g.quats[i] = [out.w as f32, out.x as f32, out.y as f32, out.z as f32];
+}
+
 /// Part-aware Gaussians, screw primitives and joint angles for `K`
 /// configurations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -35,6 +44,9 @@ pub struct PruneReport {
     pub static_range: Vec<usize>,
     /// Gaussians removed with low-confidence screws.
     pub removed_gaussians: usize,
+    /// Per Gaussian before pruning: whether it was kept (so optimiser state
+    /// can follow).
+    pub kept_gaussians: Vec<bool>,
 }
 
 impl Model {
@@ -124,14 +136,7 @@ impl Model {
             if p == 0 {
                 continue;
             }
-            let t = &motions[p - 1];
-            let mu = DVec3::from_array(self.gaussians.means[i].map(f64::from));
-            self.gaussians.means[i] = t.transform_point(mu).as_vec3().to_array();
-            let q = self.gaussians.quats[i].map(f64::from);
-            let qi = DQuat::from_xyzw(q[1], q[2], q[3], q[0]);
-            let qr = DQuat::from_mat3(&t.rotation);
-            let out = qr * qi;
-            self.gaussians.quats[i] = [out.w as f32, out.x as f32, out.y as f32, out.z as f32];
+            move_gaussian(&mut self.gaussians, i, &motions[p - 1]);
         }
         for j in 0..ns {
             let tm = self.angles.angle(m, j);
@@ -197,26 +202,19 @@ impl Model {
             .collect();
         let n = self.gaussians.len();
         let mut keep = vec![true; n];
-        for i in 0..n {
+        for (i, kept) in keep.iter_mut().enumerate() {
             let p = self.dominant_part(i);
             if p == 0 {
                 continue;
             }
             match fate[p - 1] {
-                1 => keep[i] = false,
-                2 => {
-                    let t = &motions[p - 1];
-                    let mu = DVec3::from_array(self.gaussians.means[i].map(f64::from));
-                    self.gaussians.means[i] = t.transform_point(mu).as_vec3().to_array();
-                    let q = self.gaussians.quats[i].map(f64::from);
-                    let out = DQuat::from_mat3(&t.rotation) * DQuat::from_xyzw(q[1], q[2], q[3], q[0]);
-                    self.gaussians.quats[i] =
-                        [out.w as f32, out.x as f32, out.y as f32, out.z as f32];
-                }
+                1 => *kept = false,
+                2 => move_gaussian(&mut self.gaussians, i, &motions[p - 1]),
                 _ => {}
             }
         }
         report.removed_gaussians = keep.iter().filter(|k| !**k).count();
+        report.kept_gaussians = keep.clone();
         // Rebuild Gaussians with part logits over the kept screws only.
         let n_parts = report.kept.len() + 1;
         let g = &self.gaussians;
@@ -230,24 +228,33 @@ impl Model {
                 logits[nj + 1] = old[oj + 1];
             }
             let p = self.dominant_part(i);
+            let mut opacity_logit = g.opacity_logits[i];
             if p > 0 && fate[p - 1] == 2 {
-                // The dropped part's share (with its confidence) joins the
-                // base, so the Gaussian keeps its opacity.
-                let gamma = self.screws.items[p - 1].gamma();
-                let (a, b) = (old[0], old[p] + gamma.max(1e-12).ln());
-                let m = a.max(b);
-                logits[0] = m + ((a - m).exp() + (b - m).exp()).ln();
+                // The dropped part's share joins the base; its confidence is
+                // folded into the opacity so the Gaussian looks the same.
+                let gamma = self.screws.items[p - 1].gamma() as f64;
+                let (a, b) = (old[0] as f64, old[p] as f64);
+                let mx = a.max(b);
+                let (ea, eb) = ((a - mx).exp(), (b - mx).exp());
+                logits[0] = (mx + (ea + eb).ln()) as f32;
+                let sigma = 1.0 / (1.0 + (-(opacity_logit as f64)).exp());
+                let s = (sigma * (ea + eb * gamma) / (ea + eb)).clamp(1e-7, 1.0 - 1e-7);
+                opacity_logit = (s / (1.0 - s)).ln() as f32;
             }
             out.push(
                 g.means[i],
                 g.quats[i],
                 g.log_scales[i],
-                g.opacity_logits[i],
+                opacity_logit,
                 &g.sh[i * stride..(i + 1) * stride],
                 &logits,
             );
         }
-        let kinds: Vec<ScrewKind> = report.kept.iter().map(|&j| self.screws.items[j].kind).collect();
+        let kinds: Vec<ScrewKind> = report
+            .kept
+            .iter()
+            .map(|&j| self.screws.items[j].kind)
+            .collect();
         let mut angles = JointAngles::new(self.n_configs(), &kinds);
         for k in 0..self.n_configs() {
             for (nj, &oj) in report.kept.iter().enumerate() {
@@ -258,5 +265,119 @@ impl Model {
         self.angles = angles;
         self.gaussians = out;
         report
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replicate::{ReplicateOptions, replicate};
+    use glam::DVec3;
+    use screwsplat_math::{Camera, Intrinsics, Screw};
+    use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+
+    /// A small model whose Gaussians each belong to exactly one part.
+    fn one_hot_model() -> Model {
+        let mut m = Model::init(300, 0.2, 1, 1, 3, 1, 7);
+        m.screws.items[0] = crate::ScrewPrimitive::new(
+            Screw::revolute(DVec3::new(0.0, 1.0, 0.2), DVec3::new(0.05, 0.0, -0.02)),
+            0.95,
+        );
+        m.screws.items[1] =
+            crate::ScrewPrimitive::new(Screw::prismatic(DVec3::new(1.0, 0.3, 0.0)), 0.95);
+        for i in 0..m.gaussians.len() {
+            let p = i % 3;
+            let l = &mut m.gaussians.part_logits[i * 3..i * 3 + 3];
+            l.fill(-30.0);
+            l[p] = 30.0;
+            m.gaussians.opacity_logits[i] = 1.0;
+            m.gaussians.log_scales[i] = [(0.015f32).ln(); 3];
+            m.gaussians.sh[i * 3] = (i % 7) as f32 * 0.2 - 0.6;
+            m.gaussians.sh[i * 3 + 1] = (i % 5) as f32 * 0.2 - 0.4;
+        }
+        for (k, (a, b)) in [(0.3, 0.05), (-0.2, 0.1), (0.5, -0.04)]
+            .into_iter()
+            .enumerate()
+        {
+            m.angles.set_angle(k, 0, a);
+            m.angles.set_angle(k, 1, b);
+        }
+        m
+    }
+
+    fn render(m: &Model, k: usize) -> Vec<f32> {
+        let cam = Camera::look_at(
+            Intrinsics {
+                fx: 60.0,
+                fy: 60.0,
+                cx: 32.0,
+                cy: 24.0,
+                width: 64,
+                height: 48,
+            },
+            DVec3::new(0.8, 0.5, 0.4),
+            DVec3::ZERO,
+            DVec3::Z,
+        );
+        let opts = ReplicateOptions {
+            active_gamma: 0.1,
+            min_alpha: 1.0 / 255.0,
+            sh_degree: 0,
+        };
+        let (g, _, _) = replicate(&m.gaussians, &m.screws, &m.angles, k, &opts);
+        let cfg = RasterConfig {
+            background: [1.0; 3],
+            ..RasterConfig::default()
+        };
+        CpuBackend.forward(&g, &cam, &cfg).unwrap().images.rgb
+    }
+
+    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
+    #[test]
+    fn reposing_leaves_every_configuration_unchanged() {
+        let mut m = one_hot_model();
+        let before: Vec<_> = (0..3).map(|k| render(&m, k)).collect();
+        let r = m.median_configuration();
+        m.repose(r);
+        assert!(m.angles.angle(r, 0).abs() < 1e-5);
+        for (k, b) in before.iter().enumerate() {
+            let d = max_diff(b, &render(&m, k));
+            assert!(d < 2e-3, "configuration {k} changed by {d}");
+        }
+    }
+
+    #[test]
+    fn pruning_a_static_screw_keeps_the_render_at_its_angle() {
+        let mut m = one_hot_model();
+        // Make the prismatic screw static: the same value everywhere.
+        for k in 0..3 {
+            m.angles.set_angle(k, 1, 0.07);
+        }
+        let before = render(&m, 0);
+        let rep = m.prune_screws(0.1, 0.1, 0.03);
+        assert_eq!(rep.static_range, vec![1]);
+        assert_eq!(rep.kept, vec![0]);
+        assert_eq!(m.gaussians.n_parts, 2);
+        assert_eq!(m.gaussians.len(), 300);
+        let d = max_diff(&before, &render(&m, 0));
+        assert!(d < 2e-3, "render changed by {d}");
+    }
+
+    #[test]
+    fn pruning_a_low_confidence_screw_drops_its_gaussians() {
+        let mut m = one_hot_model();
+        m.screws.items[0].gamma_logit = -5.0;
+        let rep = m.prune_screws(0.1, 0.1, 0.03);
+        assert_eq!(rep.low_confidence, vec![0]);
+        assert_eq!(rep.removed_gaussians, 100);
+        assert_eq!(m.gaussians.len(), 200);
+        assert_eq!(m.screws.len(), 1);
+        assert_eq!(m.angles.n_screws(), 1);
     }
 }

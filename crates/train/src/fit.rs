@@ -1,7 +1,7 @@
 //! The training loop: the official schedule over a dataset, with
 //! checkpoints, a log of curves and NaN detection.
 
-use crate::adam::{Frozen, Grads, LearningRates, ModelOptimizer};
+use crate::adam::{Frozen, Grads, Group, LearningRates, ModelOptimizer};
 use crate::config::{Schedule, Spawn, TrainConfig};
 use crate::densify::{DensifyConfig, DensifyStats, densify_and_prune, reset_opacity};
 use crate::log::LogRecord;
@@ -179,7 +179,7 @@ impl<'a> Trainer<'a> {
                 ..RasterConfig::default()
             },
             frames,
-            backend: CpuBackend::default(),
+            backend: CpuBackend,
             window: (0.0, 0.0, 0.0, 0),
         })
     }
@@ -216,7 +216,10 @@ impl<'a> Trainer<'a> {
     pub fn step_once(&mut self) -> Result<(f32, f32), TrainError> {
         let step = self.step;
         let s = &self.schedule;
-        if step > 0 && step % s.sh_every == 0 && self.model.sh_degree < self.config.sh_degree {
+        if step > 0
+            && step.is_multiple_of(s.sh_every)
+            && self.model.sh_degree < self.config.sh_degree
+        {
             self.model.sh_degree += 1;
         }
         let (ci, fi) = self.frame_at(step);
@@ -280,10 +283,14 @@ impl<'a> Trainer<'a> {
             return Err(self.non_finite(&format!("the gradient of {what}")));
         }
         if step < s.densify_until {
-            self.stats.accumulate(&map, &g.grad2d_norm, &fwd.radii);
+            self.stats
+                .accumulate_weighted(&map, &self.model.gaussians, &g.grad2d_norm, &fwd.radii);
         }
         let frozen = self.frozen();
         self.optimizer.step(&mut self.model, &grads, step, &frozen);
+        if let Some(group) = first_non_finite_parameter(&self.model) {
+            return Err(self.non_finite(&format!("the parameter group '{group}'")));
+        }
         self.step += 1;
         self.after_step()?;
         self.window.0 += total as f64;
@@ -315,7 +322,7 @@ impl<'a> Trainer<'a> {
             scene_extent: self.config.scene_extent,
             ..DensifyConfig::default()
         };
-        if done < s.densify_until && done > s.densify_from && done % s.densify_every == 0 {
+        if done < s.densify_until && done > s.densify_from && done.is_multiple_of(s.densify_every) {
             let prune_big = done > s.opacity_reset_every;
             let mut rng = rng_for(self.config.seed, 2, done);
             densify_and_prune(
@@ -331,7 +338,7 @@ impl<'a> Trainer<'a> {
         // 3DGS also resets once at the start of densification when the
         // background is white, so early floaters cannot hide the object.
         if done < s.densify_until
-            && (done % s.opacity_reset_every == 0 || done == s.densify_from)
+            && (done.is_multiple_of(s.opacity_reset_every) || done == s.densify_from)
         {
             reset_opacity(&mut self.model, &mut self.optimizer, 0.01);
         }
@@ -339,16 +346,29 @@ impl<'a> Trainer<'a> {
             let m = self.model.median_configuration();
             self.model.repose(m);
             self.model.reset_parts(0.9);
-            self.optimizer.reset_screw_state(&self.model);
+            // As the official code: moments of everything the re-initialisation
+            // moved or reset start again; the screws keep theirs.
+            for g in [
+                Group::Means,
+                Group::Quats,
+                Group::PartLogits,
+                Group::Gamma,
+                Group::Angles,
+            ] {
+                self.optimizer.zero_moments(g);
+            }
         }
         if done == s.screw_prune_at {
-            self.model.prune_screws(
+            let report = self.model.prune_screws(
                 self.config.min_confidence,
                 self.config.min_range_revolute,
                 self.config.min_range_prismatic,
             );
-            self.optimizer =
-                ModelOptimizer::new(&self.model, self.optimizer.learning_rates().clone());
+            self.optimizer.select_rows(&report.kept_gaussians);
+            self.optimizer.reset_screw_state(&self.model);
+            for g in [Group::Means, Group::Quats, Group::Opacity] {
+                self.optimizer.zero_moments(g);
+            }
             self.stats = DensifyStats::new(self.model.gaussians.len());
         }
         Ok(())
@@ -399,6 +419,37 @@ impl<'a> Trainer<'a> {
         self.window = (0.0, 0.0, 0.0, 0);
         rec
     }
+}
+
+/// The first parameter group of `model` holding a NaN or infinity.
+pub fn first_non_finite_parameter(model: &Model) -> Option<&'static str> {
+    let g = &model.gaussians;
+    let bad = |v: &[f32]| v.iter().any(|x| !x.is_finite());
+    if bad(g.means.as_flattened()) {
+        return Some("means");
+    }
+    if bad(g.quats.as_flattened()) {
+        return Some("rotations");
+    }
+    if bad(g.log_scales.as_flattened()) {
+        return Some("scales");
+    }
+    if bad(&g.opacity_logits) {
+        return Some("opacities");
+    }
+    if bad(&g.sh) {
+        return Some("SH coefficients");
+    }
+    if bad(&g.part_logits) {
+        return Some("part logits");
+    }
+    if model.screws.validate().is_err() {
+        return Some("screws");
+    }
+    if bad(&model.angles.raw) {
+        return Some("joint angles");
+    }
+    None
 }
 
 /// Where run files go.

@@ -161,7 +161,7 @@ pub fn fit(
 
 /// Mean PSNR of the model over every training image.
 fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
-    let backend = CpuBackend::default();
+    let backend = CpuBackend;
     let opts = screwsplat_model::ReplicateOptions {
         active_gamma: t.config.min_confidence,
         min_alpha: t.raster.alpha_min,
