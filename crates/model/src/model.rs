@@ -97,29 +97,30 @@ impl Model {
         best
     }
 
-    /// The reference configuration of the official code: the configuration
-    /// holding the median angle of the most confident learnable screw.
-    pub fn median_configuration(&self) -> usize {
+    /// The reference configuration of the official code: each screw with
+    /// confidence above `min_gamma` votes for the configuration holding its
+    /// (lower) median angle, and the most common vote wins (ties: the lowest
+    /// index). `None` when no screw is confident (the caller then picks one
+    /// at random).
+    pub fn median_configuration(&self, min_gamma: f32) -> Option<usize> {
         let k = self.n_configs();
-        if self.screws.is_empty() || k == 0 {
-            return 0;
+        if k == 0 {
+            return None;
         }
-        let j = (0..self.screws.len())
-            .max_by(|&a, &b| {
-                self.screws
-                    .gamma(a)
-                    .partial_cmp(&self.screws.gamma(b))
+        let mut votes = vec![0usize; k];
+        for j in (0..self.screws.len()).filter(|&j| self.screws.gamma(j) > min_gamma) {
+            let mut order: Vec<usize> = (0..k).collect();
+            order.sort_by(|&a, &b| {
+                self.angles
+                    .angle(a, j)
+                    .partial_cmp(&self.angles.angle(b, j))
                     .unwrap_or(std::cmp::Ordering::Equal)
-            })
-            .unwrap_or(0);
-        let mut order: Vec<usize> = (0..k).collect();
-        order.sort_by(|&a, &b| {
-            self.angles
-                .angle(a, j)
-                .partial_cmp(&self.angles.angle(b, j))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        order[k / 2]
+                    .then(a.cmp(&b))
+            });
+            votes[order[(k - 1) / 2]] += 1;
+        }
+        let best = (0..k).max_by_key(|&c| (votes[c], std::cmp::Reverse(c)))?;
+        (votes[best] > 0).then_some(best)
     }
 
     /// Moves every Gaussian whose dominant part is a screw part to that
@@ -343,7 +344,7 @@ mod tests {
     fn reposing_leaves_every_configuration_unchanged() {
         let mut m = one_hot_model();
         let before: Vec<_> = (0..3).map(|k| render(&m, k)).collect();
-        let r = m.median_configuration();
+        let r = m.median_configuration(0.1).unwrap();
         m.repose(r);
         assert!(m.angles.angle(r, 0).abs() < 1e-5);
         for (k, b) in before.iter().enumerate() {

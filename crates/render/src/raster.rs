@@ -362,88 +362,68 @@ fn forward_tile_impl<F: MulAdd, const LABELS: bool>(
         } else {
             &mut labels[..0]
         };
-        // Pass 1: alpha of every live chunk of this entry, 0 where the
-        // Gaussian is skipped. The chunks are independent, so their exp
-        // chains overlap instead of each waiting on the previous.
-        let mut todo = [0u8; TP / LANES];
-        let mut nt = 0;
-        for ly in ly0..ly1 {
-            for ch in c0s[ly] as usize..c1s[ly] as usize {
-                let ci = ly * (TILE / LANES) + ch;
-                todo[nt] = ci as u8;
-                nt += (alive[ci] != 0) as usize;
-            }
-        }
-        if nt == 0 {
-            continue;
-        }
-        evaluated += (nt * LANES) as u64;
+        let mut stops = 0usize;
         let half_ca = 0.5 * s.ca;
-        let mut alphas = [[0.0f32; LANES]; TP / LANES];
-        for (al, &ci) in alphas.iter_mut().zip(&todo[..nt]) {
-            let (ly, ch) = (ci as usize / (TILE / LANES), ci as usize % (TILE / LANES));
+        for ly in ly0..ly1 {
             let dy = s.my - ((y0 + ly) as f32 + 0.5);
             // sigma = dx (ca/2 dx + cb dy) + cc/2 dy^2, with the row terms hoisted.
             let row_b = s.cb * dy;
             let row_c = 0.5 * s.cc * dy * dy;
-            let lo = lx0 as f32 - (ch * LANES) as f32;
-            let hi = lx1 as f32 - (ch * LANES) as f32;
-            let dx0 = s.mx - ((x0 + ch * LANES) as f32 + 0.5);
-            for l in 0..LANES {
-                let dx = dx0 - LANE_IDX[l];
-                let sigma = F::mul_add(dx, F::mul_add(half_ca, dx, row_b), row_c);
-                let alpha = amax.min(s.op * fast_exp::<F>(-sigma));
-                let inbox = (LANE_IDX[l] >= lo) & (LANE_IDX[l] < hi);
-                let ok = inbox & (sigma >= 0.0) & (alpha >= amin);
-                // alpha > 0 always (exp never underflows), so 0 marks a skip.
-                al[l] = if ok { alpha } else { 0.0 };
-            }
-        }
-        // Pass 2: blend, front to back.
-        let mut stops = 0usize;
-        for (al, &ci) in alphas.iter().zip(&todo[..nt]) {
-            let ci = ci as usize;
-            let base = ci * LANES;
-            let t8 = lanes(&mut t, base);
-            let r8 = lanes(&mut cr, base);
-            let g8 = lanes(&mut cg, base);
-            let b8 = lanes(&mut cb, base);
-            let d8 = lanes(&mut cd, base);
-            let a8 = lanes(&mut ca, base);
-            let last8 = lanes(&mut last, base);
-            let act8 = lanes(&mut active, base);
-            let mut w8 = [0.0f32; LANES];
-            let mut stop8 = [0u32; LANES];
-            // Non-short-circuit `&` and selects keep this loop free of
-            // branches, so it compiles to 8-wide vector code.
-            for l in 0..LANES {
-                let alpha = al[l];
-                let ok = (act8[l] != 0) & (alpha > 0.0);
-                let next_t = t8[l] * (1.0 - alpha);
-                let stop = ok & (next_t <= tmin);
-                let contrib = ok & !stop;
-                let w = if contrib { alpha * t8[l] } else { 0.0 };
-                r8[l] = F::mul_add(w, s.col[0], r8[l]);
-                g8[l] = F::mul_add(w, s.col[1], g8[l]);
-                b8[l] = F::mul_add(w, s.col[2], b8[l]);
-                d8[l] = F::mul_add(w, s.z, d8[l]);
-                a8[l] += w;
-                w8[l] = w;
-                t8[l] = if contrib { next_t } else { t8[l] };
-                last8[l] = if contrib { kk } else { last8[l] };
-                act8[l] = if stop { 0 } else { act8[l] };
-                stop8[l] = stop as u32;
-            }
-            let stopped = stop8.iter().sum::<u32>();
-            alive[ci] -= stopped;
-            if alive[ci] == 0 {
-                alive_mask &= !(1 << ci);
-            }
-            stops += stopped as usize;
-            if LABELS {
-                let p8: &mut [f32; LANES] = (&mut plane[base..base + LANES]).try_into().unwrap();
+            for ch in c0s[ly] as usize..c1s[ly] as usize {
+                let ci = ly * (TILE / LANES) + ch;
+                if alive[ci] == 0 {
+                    continue;
+                }
+                evaluated += LANES as u64;
+                let base = ly * TILE + ch * LANES;
+                let lo = lx0 as f32 - (ch * LANES) as f32;
+                let hi = lx1 as f32 - (ch * LANES) as f32;
+                let dx0 = s.mx - ((x0 + ch * LANES) as f32 + 0.5);
+                let t8 = lanes(&mut t, base);
+                let r8 = lanes(&mut cr, base);
+                let g8 = lanes(&mut cg, base);
+                let b8 = lanes(&mut cb, base);
+                let d8 = lanes(&mut cd, base);
+                let a8 = lanes(&mut ca, base);
+                let last8 = lanes(&mut last, base);
+                let act8 = lanes(&mut active, base);
+                let mut w8 = [0.0f32; LANES];
+                let mut stop8 = [0u32; LANES];
+                // Non-short-circuit `&` and selects keep this loop free of
+                // branches, so it compiles to 8-wide vector code.
                 for l in 0..LANES {
-                    p8[l] += w8[l];
+                    let dx = dx0 - LANE_IDX[l];
+                    let sigma = F::mul_add(dx, F::mul_add(half_ca, dx, row_b), row_c);
+                    let alpha = amax.min(s.op * fast_exp::<F>(-sigma));
+                    let inbox = (LANE_IDX[l] >= lo) & (LANE_IDX[l] < hi);
+                    let ok = (act8[l] != 0) & inbox & (sigma >= 0.0) & (alpha >= amin);
+                    let next_t = t8[l] * (1.0 - alpha);
+                    let stop = ok & (next_t <= tmin);
+                    let contrib = ok & !stop;
+                    let w = if contrib { alpha * t8[l] } else { 0.0 };
+                    r8[l] = F::mul_add(w, s.col[0], r8[l]);
+                    g8[l] = F::mul_add(w, s.col[1], g8[l]);
+                    b8[l] = F::mul_add(w, s.col[2], b8[l]);
+                    d8[l] = F::mul_add(w, s.z, d8[l]);
+                    a8[l] += w;
+                    w8[l] = w;
+                    t8[l] = if contrib { next_t } else { t8[l] };
+                    last8[l] = if contrib { kk } else { last8[l] };
+                    act8[l] = if stop { 0 } else { act8[l] };
+                    stop8[l] = stop as u32;
+                }
+                let stopped = stop8.iter().sum::<u32>();
+                alive[ci] -= stopped;
+                if alive[ci] == 0 {
+                    alive_mask &= !(1 << ci);
+                }
+                stops += stopped as usize;
+                if LABELS {
+                    let p8: &mut [f32; LANES] =
+                        (&mut plane[base..base + LANES]).try_into().unwrap();
+                    for l in 0..LANES {
+                        p8[l] += w8[l];
+                    }
                 }
             }
         }

@@ -99,6 +99,11 @@ pub struct TrainConfig {
     /// Prismatic screws whose range is at or below this (scene units) are pruned.
     #[arg(long, default_value_t = 0.03, help_heading = "Screws")]
     pub min_range_prismatic: f64,
+    /// Multiplier on the learning rates of joint angles, screws and
+    /// confidences (default 1, the official rates). Shorter schedules leave
+    /// angles less room to travel and confidences less time to fall.
+    #[arg(long, help_heading = "Schedule")]
+    pub motion_lr_scale: Option<f32>,
     /// Write a checkpoint every this many steps.
     #[arg(long, default_value_t = 500, help_heading = "Output")]
     pub checkpoint_every: u64,
@@ -133,6 +138,7 @@ impl Default for TrainConfig {
             min_confidence: 0.1,
             min_range_revolute: 0.1,
             min_range_prismatic: 0.03,
+            motion_lr_scale: None,
             checkpoint_every: 500,
             log_every: 50,
         }
@@ -166,6 +172,14 @@ pub struct Schedule {
 }
 
 impl TrainConfig {
+    /// The learning-rate multiplier for motion parameters of this preset.
+    pub fn motion_lr_scale(&self) -> f32 {
+        self.motion_lr_scale.unwrap_or(match self.preset {
+            Preset::Paper => 1.0,
+            Preset::Fast => 1.0,
+        })
+    }
+
     /// Step counts for this preset: the paper's schedule scaled by
     /// `iterations / 30000`, so every phase keeps its share of the run.
     pub fn resolved(&self) -> Schedule {

@@ -106,6 +106,18 @@ fn rng_for(seed: u64, purpose: u64, index: u64) -> ChaCha8Rng {
     r
 }
 
+/// PSNR in dB of `render` against `target`, capped at 120 dB for identical
+/// images so averages stay finite.
+pub(crate) fn psnr_db(render: &[f32], target: &[f32]) -> f64 {
+    let mse: f64 = render
+        .iter()
+        .zip(target)
+        .map(|(a, b)| ((a - b) as f64).powi(2))
+        .sum::<f64>()
+        / target.len().max(1) as f64;
+    -10.0 * mse.max(1e-12).log10()
+}
+
 /// The image of a frame composited over white, `[y][x][c]` in `[0, 1]`.
 pub(crate) fn target_rgb(img: &image::RgbaImage) -> Vec<f32> {
     let mut out = Vec::with_capacity((img.width() * img.height() * 3) as usize);
@@ -153,10 +165,15 @@ impl<'a> Trainer<'a> {
             model.screws = Screws { items };
             model.angles = JointAngles::for_screws(k, &model.screws);
         }
+        let base = LearningRates::default();
+        let f = config.motion_lr_scale();
         let lr = LearningRates {
             spatial_scale: config.scene_extent,
             means_max_steps: schedule.iterations,
-            ..LearningRates::default()
+            angles: base.angles * f,
+            screw: base.screw * f,
+            gamma: base.gamma * f,
+            ..base
         };
         let optimizer = ModelOptimizer::new(&model, lr);
         let stats = DensifyStats::new(model.gaussians.len());
@@ -244,15 +261,7 @@ impl<'a> Trainer<'a> {
             .map_err(render_err)?;
         let (loss, dimg) = loss_and_grad(&fwd.images.rgb, &target, w, h, self.config.lambda_dssim)
             .map_err(render_err)?;
-        let mse: f64 = fwd
-            .images
-            .rgb
-            .iter()
-            .zip(&target)
-            .map(|(a, b)| ((a - b) as f64).powi(2))
-            .sum::<f64>()
-            / target.len() as f64;
-        let psnr = (-10.0 * mse.max(1e-12).log10()) as f32;
+        let psnr = psnr_db(&fwd.images.rgb, &target) as f32;
         if !loss.is_finite() {
             return Err(self.non_finite("the image loss"));
         }
@@ -343,7 +352,13 @@ impl<'a> Trainer<'a> {
             reset_opacity(&mut self.model, &mut self.optimizer, 0.01);
         }
         if self.config.spawn.is_none() && s.reinit_at.contains(&done) {
-            let m = self.model.median_configuration();
+            let m = self
+                .model
+                .median_configuration(self.config.min_confidence)
+                .unwrap_or_else(|| {
+                    use rand::Rng;
+                    rng_for(self.config.seed, 4, done).random_range(0..self.model.n_configs())
+                });
             self.model.repose(m);
             self.model.reset_parts(0.9);
             // As the official code: moments of everything the re-initialisation

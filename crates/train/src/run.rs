@@ -181,15 +181,7 @@ fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
                         message: e.to_string(),
                     })?;
             let target = crate::fit::target_rgb(&f.image);
-            let mse: f64 = out
-                .images
-                .rgb
-                .iter()
-                .zip(&target)
-                .map(|(a, b)| ((a - b) as f64).powi(2))
-                .sum::<f64>()
-                / target.len() as f64;
-            sum += -10.0 * mse.max(1e-12).log10();
+            sum += crate::fit::psnr_db(&out.images.rgb, &target);
             n += 1;
         }
     }
