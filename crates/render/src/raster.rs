@@ -5,9 +5,11 @@
 //!   order, so every tile list is depth-ordered without a per-tile sort.
 //! - A tile is processed Gaussian-outer, pixel-inner: the tile's per-pixel
 //!   state (transmittance, colour, ...) lives in small arrays, and each
-//!   Gaussian touches only the rows and 8-pixel chunks of its bounding box.
+//!   Gaussian touches only the 8-pixel chunks its cut-off ellipse reaches in
+//!   each row. Chunks whose pixels are finished (forward) or not yet reached
+//!   (backward) are skipped, as are entries touching only such chunks.
 //!   The 8-lane loops are branch-free so the compiler vectorises them; an
-//!   AVX2 build of the same code is picked at run time.
+//!   AVX2+FMA build of the same code is picked at run time.
 //! - Per-pixel outputs are written tile-major (each tile owns a contiguous
 //!   slice), so tiles run in parallel with no shared writes.
 //! - The backward pass writes one gradient record per (tile, Gaussian)
