@@ -8,8 +8,8 @@
 //! `G = I theta + (1 - cos(theta)) [w] + (theta - sin(theta)) [w]^2`.
 //!
 //! The closed forms are differentiated with `w` and `v` treated as free
-//! parameters (they are re-normalised between optimisation steps, not inside
-//! the map), matching how the raw screw parameters are optimised.
+//! parameters; a caller that parameterises the screw otherwise (the model's
+//! raw direction and point) chains these derivatives through its own map.
 
 use crate::rigid::Rigid;
 use glam::{DMat3, DVec3};

@@ -23,6 +23,12 @@ pub enum ModelError {
         /// First bad entry (Gaussian, screw or configuration index).
         index: usize,
     },
+    /// A screw's raw direction is zero, so it defines no axis.
+    #[error("screw {index} has a zero direction")]
+    DegenerateScrew {
+        /// The screw.
+        index: usize,
+    },
     /// The number of parts does not match the number of screws.
     #[error("{n_parts} parts per Gaussian need {expected} screws, found {got}")]
     PartCount {

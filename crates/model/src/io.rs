@@ -1,5 +1,11 @@
-//! The model file format (`.ssm`), version 1: [`save_model`] documents
+//! The model file format (`.ssm`), version 2: [`save_model`] documents
 //! the layout, [`load_model`] reads it back.
+//!
+//! Version 1 stored each screw as a normalised `(w, v)`; version 2 stores
+//! the raw direction and point the optimiser works on
+//! ([`crate::ScrewPrimitive`]). Version 1 files are rejected rather than
+//! converted: a normalised `(w, v)` does not say which raw parameters (and
+//! so which optimiser trajectory) it came from.
 
 use crate::error::ModelError;
 use crate::model::Model;
@@ -13,7 +19,7 @@ use std::path::{Path, PathBuf};
 pub const MODEL_MAGIC: &[u8; 16] = b"SCREWSPLAT-MODEL";
 
 /// The model format version this build writes and the newest it reads.
-pub const MODEL_FORMAT_VERSION: u32 = 1;
+pub const MODEL_FORMAT_VERSION: u32 = 2;
 
 const FORMAT_NAME: &str = "screwsplat-model";
 /// Magic, version and header length.
@@ -162,7 +168,7 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// | bytes | content |
 /// |---|---|
 /// | 16 | magic `SCREWSPLAT-MODEL` |
-/// | 4 | `u32` format version (1) |
+/// | 4 | `u32` format version (2) |
 /// | 8 | `u64` header length `L` |
 /// | `L` | UTF-8 JSON header |
 /// | rest | the tensors below, back to back, nothing after them |
@@ -178,10 +184,10 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// | `opacity_logits` | f32 | `[n]` |
 /// | `sh` | f32 | `[n][c][3]` |
 /// | `part_logits` | f32 | `[n][p]` |
-/// | `screw_axes` | f64 | `[s][6]` (`w` then `v` of each screw) |
+/// | `screw_axes` | f64 | `[s][6]` (raw `dir` then `point` of each screw) |
 ///
 /// The header is an object with `"format": "screwsplat-model"`,
-/// `"version": 1`, the counts `n_gaussians`, `sh_coeffs` and `n_parts`,
+/// `"version": 2`, the counts `n_gaussians`, `sh_coeffs` and `n_parts`,
 /// `sh_degree`, `screws` and `angles` (the serde forms of [`Screws`] and
 /// [`JointAngles`]), `arrays` (the table above as `{name, dtype, shape}`
 /// objects, for readers in other languages) and `extra`, any JSON the caller
@@ -241,7 +247,7 @@ fn write_file(tmp: &Path, json: &[u8], model: &Model) -> io::Result<()> {
     write_f32s(&mut f, &g.part_logits)?;
     let mut axes = Vec::with_capacity(model.screws.len() * 48);
     for s in &model.screws.items {
-        for x in s.w.iter().chain(&s.v) {
+        for x in s.dir.iter().chain(&s.point) {
             axes.extend_from_slice(&x.to_le_bytes());
         }
     }
@@ -424,15 +430,15 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
             !(x.is_finite() && y.is_finite())
                 || (x - y).abs() <= 1e-12 * x.abs().max(y.abs()) + f64::MIN_POSITIVE
         };
-        let from_header = s.w.iter().chain(&s.v);
+        let from_header = s.dir.iter().chain(&s.point);
         if !from_header.zip(a).all(|(&x, &y)| near(x, y)) {
             return Err(format_error(
                 path,
                 format!("screw {j}: the header's axis disagrees with tensor `screw_axes`"),
             ));
         }
-        s.w.copy_from_slice(&a[..3]);
-        s.v.copy_from_slice(&a[3..]);
+        s.dir.copy_from_slice(&a[..3]);
+        s.point.copy_from_slice(&a[3..]);
     }
     let model = Model {
         gaussians,
@@ -469,6 +475,16 @@ fn read_prefix(path: &Path, bytes: &[u8]) -> Result<usize, ModelError> {
             format!(
                 "model format version {version} is newer than this build reads \
                  (version {MODEL_FORMAT_VERSION}); use a newer screwsplat"
+            ),
+        ));
+    }
+    if version == 1 {
+        return Err(format_error(
+            path,
+            format!(
+                "model format version 1 stores screws as normalised (w, v) axes, which this \
+                 build no longer reads (it reads version {MODEL_FORMAT_VERSION}, with the raw \
+                 direction and point of each screw); fit the model again"
             ),
         ));
     }
@@ -515,11 +531,11 @@ mod tests {
         g.opacity_logits[1] = 1.0e-38;
         for s in &mut m.screws.items {
             s.gamma_logit = rng.random_range(-5.0..5.0);
-            s.w[0] += 1.0 / 3.0;
-            s.v[2] = 0.1 + 0.2;
+            s.dir[0] += 1.0 / 3.0;
+            s.point[2] = 0.1 + 0.2;
         }
         // Short-decimal f64s that are not exactly representable.
-        m.screws.items[0].w = [7.791208540302708e-10, 3.750409752103114e-8, 0.7];
+        m.screws.items[0].dir = [7.791208540302708e-10, 3.750409752103114e-8, 0.7];
         m.screws.items[2].fixed_confidence = true;
         for k in 0..m.n_configs() {
             for j in 0..m.screws.len() {
@@ -550,7 +566,7 @@ mod tests {
             .screws
             .items
             .iter()
-            .flat_map(|s| s.w.iter().chain(&s.v))
+            .flat_map(|s| s.dir.iter().chain(&s.point))
             .map(|x| x.to_bits())
             .collect();
         (f, d)
@@ -609,7 +625,7 @@ mod tests {
         let h: serde_json::Value =
             serde_json::from_slice(&bytes[PREFIX_LEN..PREFIX_LEN + header_len(&bytes)]).unwrap();
         assert_eq!(h["format"], "screwsplat-model");
-        assert_eq!(h["version"], 1);
+        assert_eq!(h["version"], 2);
         assert_eq!(h["n_gaussians"], 300);
         assert_eq!(h["arrays"][4]["shape"], serde_json::json!([300, 16, 3]));
     }
@@ -690,7 +706,23 @@ mod tests {
         std::fs::write(&path, bytes).unwrap();
         let msg = message(&load_model(&path).unwrap_err());
         assert!(
-            msg.contains("version 7") && msg.contains("version 1"),
+            msg.contains("version 7") && msg.contains("version 2"),
+            "{msg}"
+        );
+    }
+
+    #[test]
+    fn version_1_is_rejected_with_the_reason() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, _) = saved(&dir);
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[16..20].copy_from_slice(&1u32.to_le_bytes());
+        std::fs::write(&path, bytes).unwrap();
+        let e = load_model(&path).unwrap_err();
+        assert!(matches!(e, ModelError::Format { .. }), "{e}");
+        let msg = message(&e);
+        assert!(
+            msg.contains("version 1") && msg.contains("(w, v)") && msg.contains("version 2"),
             "{msg}"
         );
     }
@@ -796,7 +828,7 @@ mod tests {
 
         // A hand-edited axis that the binary section does not hold.
         restore();
-        edit_header(&path, |h| h["screws"]["items"][1]["w"][0] = 0.5.into());
+        edit_header(&path, |h| h["screws"]["items"][1]["dir"][0] = 0.5.into());
         let msg = message(&load_model(&path).unwrap_err());
         assert!(
             msg.contains("screw 1") && msg.contains("disagrees"),
@@ -819,8 +851,8 @@ mod tests {
         edit_header(&path, |h| h["format"] = "other".into());
         assert!(message(&load_model(&path).unwrap_err()).contains("\"other\""));
         restore();
-        edit_header(&path, |h| h["version"] = 2.into());
-        assert!(message(&load_model(&path).unwrap_err()).contains("header says version 2"));
+        edit_header(&path, |h| h["version"] = 3.into());
+        assert!(message(&load_model(&path).unwrap_err()).contains("header says version 3"));
     }
 
     #[test]

@@ -288,15 +288,22 @@ pub(crate) fn softmax_into(logits: &[f32], out: &mut [f32]) {
 }
 
 /// One screw primitive `A_j = (S_j, gamma_j)`.
+///
+/// The axis is kept as the raw parameters of the official code
+/// (`screw_from_vector`), which are optimised as they are and never
+/// re-normalised: [`Self::screw`] maps them to a unit screw in every forward
+/// pass, so the gradient follows that map (see
+/// [`crate::replicate::backward`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ScrewPrimitive {
     /// Revolute or prismatic.
     pub kind: ScrewKind,
-    /// Raw angular part (unit after [`Screws::normalize`]; 0 for prismatic).
-    pub w: [f64; 3],
-    /// Raw linear part (`-w x q` for revolute, unit for prismatic, after
-    /// [`Screws::normalize`]).
-    pub v: [f64; 3],
+    /// Raw axis direction `x`, not normalised (the axis is `x / |x|`); never
+    /// zero.
+    pub dir: [f64; 3],
+    /// Raw point `q` on a revolute axis, not necessarily the nearest one to
+    /// anything. Unused for prismatic screws, where it stays zero.
+    pub point: [f64; 3],
     /// Confidence before the sigmoid.
     pub gamma_logit: f32,
     /// Confidence fixed at 1 and not optimised (the ScrewSpawn ablation);
@@ -305,13 +312,19 @@ pub struct ScrewPrimitive {
 }
 
 impl ScrewPrimitive {
-    /// A learnable primitive from a screw, with confidence `gamma` in (0, 1).
+    /// A learnable primitive from a screw, with confidence `gamma` in (0, 1):
+    /// the direction is the screw's and, for revolute screws, the point the
+    /// one on the axis nearest the origin.
     pub fn new(screw: Screw, gamma: f32) -> Self {
         let g = gamma.clamp(1e-6, 1.0 - 1e-6);
+        let point = match screw.kind {
+            ScrewKind::Revolute => screw.point_nearest(DVec3::ZERO),
+            ScrewKind::Prismatic => DVec3::ZERO,
+        };
         Self {
             kind: screw.kind,
-            w: screw.w.to_array(),
-            v: screw.v.to_array(),
+            dir: screw.direction().to_array(),
+            point: point.to_array(),
             gamma_logit: (g / (1.0 - g)).ln(),
             fixed_confidence: false,
         }
@@ -319,19 +332,63 @@ impl ScrewPrimitive {
 
     /// A primitive whose confidence is fixed at 1 (ScrewSpawn).
     pub fn fixed(screw: Screw) -> Self {
+        Self::new(screw, 0.5).with_fixed_confidence()
+    }
+
+    /// The same axis parameters with the confidence fixed at 1.
+    pub fn with_fixed_confidence(self) -> Self {
         Self {
             fixed_confidence: true,
             gamma_logit: 0.0,
-            ..Self::new(screw, 0.5)
+            ..self
         }
     }
 
-    /// The screw axis with the raw parameters.
+    /// The unit screw of the raw parameters, as the official
+    /// `screw_from_vector`: revolute `w = x / |x|`, `v = -w x q`; prismatic
+    /// `w = 0`, `v = x / |x|`. A zero direction (which the optimiser never
+    /// produces) falls back to `z` so the result is always a valid screw.
     pub fn screw(&self) -> Screw {
-        Screw {
-            kind: self.kind,
-            w: DVec3::from_array(self.w),
-            v: DVec3::from_array(self.v),
+        let d = DVec3::from_array(self.dir)
+            .try_normalize()
+            .unwrap_or(DVec3::Z);
+        match self.kind {
+            ScrewKind::Revolute => Screw {
+                kind: self.kind,
+                w: d,
+                v: -d.cross(DVec3::from_array(self.point)),
+            },
+            ScrewKind::Prismatic => Screw {
+                kind: self.kind,
+                w: DVec3::ZERO,
+                v: d,
+            },
+        }
+    }
+
+    /// The gradient with respect to the raw `(dir, point)` from the gradient
+    /// `(d_w, d_v)` with respect to the unit screw of [`Self::screw`], by the
+    /// chain rule through that map. Revolute (`w = x/|x|`, `v = q x w`):
+    /// `dL/dq = w x d_v`, `dL/dx = (I - w w^T)(d_w + d_v x q) / |x|`.
+    /// Prismatic (`v = x/|x|`): `dL/dx = (I - v v^T) d_v / |x|`, `dL/dq = 0`.
+    /// Zero for a zero direction, where the map is constant.
+    pub fn raw_gradient(&self, d_w: DVec3, d_v: DVec3) -> ([f64; 3], [f64; 3]) {
+        let x = DVec3::from_array(self.dir);
+        let len = x.length();
+        if len == 0.0 || !len.is_finite() {
+            return ([0.0; 3], [0.0; 3]);
+        }
+        let u = x / len;
+        // Only the component of a gradient orthogonal to the unit vector
+        // survives the normalisation.
+        let tangent = |g: DVec3| (g - u * u.dot(g)) / len;
+        match self.kind {
+            ScrewKind::Revolute => {
+                let q = DVec3::from_array(self.point);
+                let d_x = tangent(d_w + d_v.cross(q));
+                (d_x.to_array(), u.cross(d_v).to_array())
+            }
+            ScrewKind::Prismatic => (tangent(d_v).to_array(), [0.0; 3]),
         }
     }
 
@@ -365,29 +422,29 @@ pub struct Screws {
 impl Screws {
     /// Random initialisation of the paper (Appendix B.2): `n_revolute`
     /// revolute then `n_prismatic` prismatic screws. For each, `[x, q]` is
-    /// drawn uniformly from `[-0.5, 0.5]^6`; revolute `w = x/|x|`,
-    /// `v = -w x q`; prismatic `w = 0`, `v = q/|q|`; confidence 0.9.
+    /// drawn uniformly from `[-0.5, 0.5]^6`; revolute screws keep
+    /// `dir = x`, `point = q` (so `w = x/|x|`, `v = -w x q`), prismatic ones
+    /// `dir = q` (`v = q/|q|`) and a zero point; confidence 0.9. The raw
+    /// draws are kept unnormalised, as in the official code.
     pub fn init<R: Rng + ?Sized>(n_revolute: usize, n_prismatic: usize, rng: &mut R) -> Self {
         let mut items = Vec::with_capacity(n_revolute + n_prismatic);
         for j in 0..n_revolute + n_prismatic {
-            let mut draw = || DVec3::from_array([0, 1, 2].map(|_| rng.random_range(-0.5..=0.5)));
+            let mut draw = || [0, 1, 2].map(|_| rng.random_range(-0.5..=0.5));
             let x = draw();
             let q = draw();
-            let screw = if j < n_revolute {
-                let w = x.try_normalize().unwrap_or(DVec3::Z);
-                Screw {
-                    kind: ScrewKind::Revolute,
-                    w,
-                    v: -w.cross(q),
-                }
+            let (kind, dir, point) = if j < n_revolute {
+                (ScrewKind::Revolute, x, q)
             } else {
-                Screw {
-                    kind: ScrewKind::Prismatic,
-                    w: DVec3::ZERO,
-                    v: q.try_normalize().unwrap_or(DVec3::Z),
-                }
+                (ScrewKind::Prismatic, q, [0.0; 3])
             };
-            items.push(ScrewPrimitive::new(screw, 0.9));
+            let g = 0.9f32;
+            items.push(ScrewPrimitive {
+                kind,
+                dir,
+                point,
+                gamma_logit: (g / (1.0 - g)).ln(),
+                fixed_confidence: false,
+            });
         }
         Self { items }
     }
@@ -407,7 +464,7 @@ impl Screws {
         self.items.iter().map(|s| s.kind).collect()
     }
 
-    /// Screw `j` with its raw parameters.
+    /// The unit screw of primitive `j` ([`ScrewPrimitive::screw`]).
     pub fn screw(&self, j: usize) -> Screw {
         self.items[j].screw()
     }
@@ -415,16 +472,6 @@ impl Screws {
     /// Confidence of screw `j`.
     pub fn gamma(&self, j: usize) -> f32 {
         self.items[j].gamma()
-    }
-
-    /// Projects every screw back onto its constraint set
-    /// ([`Screw::normalized`]); call after each optimiser step.
-    pub fn normalize(&mut self) {
-        for s in &mut self.items {
-            let n = s.screw().normalized();
-            s.w = n.w.to_array();
-            s.v = n.v.to_array();
-        }
     }
 
     /// Sets every learnable confidence to at least `gamma` (the periodic
@@ -437,14 +484,17 @@ impl Screws {
         }
     }
 
-    /// Checks finiteness.
+    /// Checks finiteness and that every direction is non-zero.
     pub fn validate(&self) -> Result<(), ModelError> {
         for (j, s) in self.items.iter().enumerate() {
-            if !(s.w.iter().chain(&s.v).all(|x| x.is_finite()) && s.gamma_logit.is_finite()) {
+            if !(s.dir.iter().chain(&s.point).all(|x| x.is_finite()) && s.gamma_logit.is_finite()) {
                 return Err(ModelError::NonFinite {
                     tensor: "screws",
                     index: j,
                 });
+            }
+            if DVec3::from_array(s.dir).length_squared() == 0.0 {
+                return Err(ModelError::DegenerateScrew { index: j });
             }
         }
         Ok(())
@@ -596,26 +646,61 @@ mod tests {
         for (j, p) in s.items.iter().enumerate() {
             let sc = p.screw();
             assert!((p.gamma() - 0.9).abs() < 1e-6);
+            assert!(p.dir.iter().chain(&p.point).all(|x| x.abs() <= 0.5));
+            let x = DVec3::from_array(p.dir);
             if j < 8 {
                 assert_eq!(p.kind, ScrewKind::Revolute);
                 assert!((sc.w.length() - 1.0).abs() < 1e-12);
                 assert!(sc.w.dot(sc.v).abs() < 1e-12);
-                // The axis passes within the sampling cube.
-                let q = sc.point_nearest(DVec3::ZERO);
-                assert!(q.length() <= 0.75f64.sqrt() + 1e-12);
+                assert!(sc.w.abs_diff_eq(x / x.length(), 1e-15));
+                assert!(sc.v.abs_diff_eq(-sc.w.cross(DVec3::from_array(p.point)), 1e-15));
+                // The axis passes through q, inside the sampling cube.
+                let q = sc.point_nearest(DVec3::from_array(p.point));
+                assert!(q.abs_diff_eq(DVec3::from_array(p.point), 1e-12));
             } else {
                 assert_eq!(p.kind, ScrewKind::Prismatic);
+                assert_eq!(p.point, [0.0; 3]);
                 assert_eq!(sc.w, DVec3::ZERO);
-                assert!((sc.v.length() - 1.0).abs() < 1e-12);
+                assert!(sc.v.abs_diff_eq(x / x.length(), 1e-15));
             }
         }
-        let mut t = s.clone();
-        t.normalize();
-        for (a, b) in s.items.iter().zip(&t.items) {
-            for i in 0..3 {
-                assert!((a.w[i] - b.w[i]).abs() < 1e-12 && (a.v[i] - b.v[i]).abs() < 1e-12);
-            }
-        }
+        // The draws are kept raw, not projected onto the unit sphere.
+        assert!(
+            s.items
+                .iter()
+                .all(|p| (DVec3::from_array(p.dir).length() - 1.0).abs() > 1e-9)
+        );
+        s.validate().unwrap();
+    }
+
+    #[test]
+    fn primitive_from_a_screw_gives_it_back() {
+        let r = Screw::revolute(DVec3::new(0.3, -0.5, 0.8), DVec3::new(0.1, 0.2, -0.3));
+        let p = ScrewPrimitive::new(r, 0.7);
+        let back = p.screw();
+        assert!(back.w.abs_diff_eq(r.w, 1e-15) && back.v.abs_diff_eq(r.v, 1e-15));
+        // The stored point is the axis point nearest the origin.
+        assert!(DVec3::from_array(p.point).abs_diff_eq(r.point_nearest(DVec3::ZERO), 1e-15));
+        let t = Screw::prismatic(DVec3::new(0.0, 2.0, 1.0));
+        let p = ScrewPrimitive::new(t, 0.7);
+        assert_eq!(p.point, [0.0; 3]);
+        assert!(p.screw().v.abs_diff_eq(t.v, 1e-15) && p.screw().w == DVec3::ZERO);
+        // Scaling the raw direction changes nothing.
+        let mut scaled = ScrewPrimitive::new(r, 0.7);
+        scaled.dir = scaled.dir.map(|x| 3.5 * x);
+        let s = scaled.screw();
+        assert!(s.w.abs_diff_eq(r.w, 1e-15) && s.v.abs_diff_eq(r.v, 1e-15));
+        // A zero direction is rejected.
+        let bad = Screws {
+            items: vec![ScrewPrimitive {
+                dir: [0.0; 3],
+                ..scaled
+            }],
+        };
+        assert_eq!(
+            bad.validate(),
+            Err(ModelError::DegenerateScrew { index: 0 })
+        );
     }
 
     #[test]

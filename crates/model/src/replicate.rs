@@ -16,12 +16,11 @@
 //!   f32): `mu' = R_j mu + t_j`, `q' = q_Rj ⊗ q_i` (Hamilton product,
 //!   `(w, x, y, z)`). The rotation's quaternion is the closed form
 //!   `q_R = (cos(theta/2), sin(theta/2) w)` for revolute screws and the
-//!   identity for prismatic ones. Both forms take the raw `w`, which is unit
-//!   at evaluation time because [`crate::Screws::normalize`] runs after every
-//!   step; they are differentiated with `w` free, like [`Screw::jacobian`],
-//!   so the gradient is exact for the function evaluated (off the unit
-//!   sphere, Rodrigues' matrix and `q_R` are different extensions, and the
-//!   radial part of the `w` gradient is removed by the re-normalisation).
+//!   identity for prismatic ones. Both take the unit screw
+//!   [`crate::ScrewPrimitive::screw`] maps the raw `(dir, point)` to; the
+//!   backward pass differentiates them with respect to `(w, v)`, like
+//!   [`Screw::jacobian`], then carries that gradient through the map to the
+//!   raw parameters ([`crate::ScrewPrimitive::raw_gradient`]).
 //! - **Opacity.** The base copy carries `opacity_scale = m_i0`, the copy of
 //!   screw `j` carries `gamma_j m_i(j+1)`; the logit is shared.
 //! - **Colour.** Copies moved by a revolute screw carry `sh_frame = R_j` so
@@ -148,10 +147,11 @@ pub struct ModelGrads {
     pub sh: Vec<f32>,
     /// dL/d(part_logits), through the softmax and the opacity multipliers.
     pub part_logits: Vec<f32>,
-    /// dL/d(w) per screw (raw parameters).
-    pub screw_w: Vec<[f64; 3]>,
-    /// dL/d(v) per screw (raw parameters).
-    pub screw_v: Vec<[f64; 3]>,
+    /// dL/d(dir) per screw (the raw direction of
+    /// [`crate::ScrewPrimitive::dir`]).
+    pub screw_dir: Vec<[f64; 3]>,
+    /// dL/d(point) per screw (the raw axis point; 0 for prismatic screws).
+    pub screw_point: Vec<[f64; 3]>,
     /// dL/d(gamma_logit) per screw (0 for fixed confidences).
     pub gamma_logits: Vec<f32>,
     /// The configuration the angle gradients belong to.
@@ -528,8 +528,8 @@ pub fn backward(
         opacity_logits: vec![0.0; n],
         sh: vec![0.0; g.sh.len()],
         part_logits: vec![0.0; n * np],
-        screw_w: vec![[0.0; 3]; ns],
-        screw_v: vec![[0.0; 3]; ns],
+        screw_dir: vec![[0.0; 3]; ns],
+        screw_point: vec![[0.0; 3]; ns],
         gamma_logits: vec![0.0; ns],
         config,
         angles_raw: vec![0.0; ns],
@@ -670,8 +670,9 @@ pub fn backward(
             }
         }
         let d_v = jac.dt_dv.transpose() * d_t;
-        out.screw_w[j] = d_w;
-        out.screw_v[j] = d_v.to_array();
+        let (d_dir, d_point) = screws.items[j].raw_gradient(DVec3::from_array(d_w), d_v);
+        out.screw_dir[j] = d_dir;
+        out.screw_point[j] = d_point;
         out.gamma_logits[j] = (s[16] * screws.items[j].gamma_derivative() as f64) as f32;
         out.angles_raw[j] = (d_theta * angles.angle_derivative(config, j)) as f32;
     }

@@ -98,6 +98,12 @@ fn scene() -> Scene {
             ScrewPrimitive::new(Screw::prismatic(DVec3::new(0.6, -0.3, 0.2)), 0.7),
         ],
     };
+    // Raw parameters off the unit sphere and away from the nearest point.
+    let mut screws = screws;
+    let r0 = &mut screws.items[0];
+    r0.point = (DVec3::from_array(r0.point) + DVec3::from_array(r0.dir) * 0.2).to_array();
+    r0.dir = r0.dir.map(|x| 0.7 * x);
+    screws.items[1].dir = screws.items[1].dir.map(|x| 1.6 * x);
     let mut angles = JointAngles::for_screws(1, &screws);
     angles.set_angle(0, 0, 0.5);
     angles.set_angle(0, 1, 0.08);
@@ -170,7 +176,7 @@ fn screw_and_angle_gradients_through_the_renderer() {
         );
         fds.push((fd, grads.angles_raw[j] as f64, format!("angle {j}")));
     }
-    // Screw w (revolute), v (both) and confidences.
+    // Raw screw directions (both), the revolute point and confidences.
     let screw_fd = |f: &dyn Fn(&mut Screws, f64)| {
         smooth_central_difference(
             |d| {
@@ -182,13 +188,14 @@ fn screw_and_angle_gradients_through_the_renderer() {
         )
     };
     for a in 0..3 {
-        let fd = screw_fd(&|sc, d| sc.items[0].w[a] += d);
-        fds.push((fd, grads.screw_w[0][a], format!("w[{a}]")));
+        let fd = screw_fd(&|sc, d| sc.items[0].point[a] += d);
+        fds.push((fd, grads.screw_point[0][a], format!("point[{a}]")));
         for j in 0..2 {
-            let fd = screw_fd(&|sc, d| sc.items[j].v[a] += d);
-            fds.push((fd, grads.screw_v[j][a], format!("screw {j} v[{a}]")));
+            let fd = screw_fd(&|sc, d| sc.items[j].dir[a] += d);
+            fds.push((fd, grads.screw_dir[j][a], format!("screw {j} dir[{a}]")));
         }
     }
+    assert_eq!(grads.screw_point[1], [0.0; 3], "prismatic point unused");
     for j in 0..2 {
         let fd = screw_fd(&|sc, d| sc.items[j].gamma_logit += d as f32);
         fds.push((fd, grads.gamma_logits[j] as f64, format!("gamma logit {j}")));

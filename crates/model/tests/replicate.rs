@@ -43,8 +43,11 @@ fn flatten(g: &PartGaussians, s: &Screws, a: &JointAngles, config: usize) -> Fla
     add("opacity_logits", f(&g.opacity_logits));
     add("sh", f(&g.sh));
     add("part_logits", f(&g.part_logits));
-    add("screw_w", s.items.iter().flat_map(|p| p.w).collect());
-    add("screw_v", s.items.iter().flat_map(|p| p.v).collect());
+    add("screw_dir", s.items.iter().flat_map(|p| p.dir).collect());
+    add(
+        "screw_point",
+        s.items.iter().flat_map(|p| p.point).collect(),
+    );
     add(
         "gamma_logits",
         s.items.iter().map(|p| p.gamma_logit as f64).collect(),
@@ -95,9 +98,9 @@ fn reference_loss(p: &Flat, layout: &Layout, map: &ReplicaMap, w: &Gradients) ->
         p.get("sh"),
         p.get("part_logits"),
     );
-    let (sw, sv, gl, ar) = (
-        p.get("screw_w"),
-        p.get("screw_v"),
+    let (sd, sp, gl, ar) = (
+        p.get("screw_dir"),
+        p.get("screw_point"),
         p.get("gamma_logits"),
         p.get("angles_raw"),
     );
@@ -119,10 +122,21 @@ fn reference_loss(p: &Flat, layout: &Layout, map: &ReplicaMap, w: &Gradients) ->
             (mu, q, m[0])
         } else {
             let j = part - 1;
-            let screw = Screw {
-                kind: kinds[j],
-                w: DVec3::new(sw[3 * j], sw[3 * j + 1], sw[3 * j + 2]),
-                v: DVec3::new(sv[3 * j], sv[3 * j + 1], sv[3 * j + 2]),
+            // The official `screw_from_vector`, from the raw parameters.
+            let x = DVec3::new(sd[3 * j], sd[3 * j + 1], sd[3 * j + 2]);
+            let pt = DVec3::new(sp[3 * j], sp[3 * j + 1], sp[3 * j + 2]);
+            let u = x / x.length();
+            let screw = match kinds[j] {
+                ScrewKind::Revolute => Screw {
+                    kind: kinds[j],
+                    w: u,
+                    v: -u.cross(pt),
+                },
+                ScrewKind::Prismatic => Screw {
+                    kind: kinds[j],
+                    w: DVec3::ZERO,
+                    v: u,
+                },
             };
             let h = if kinds[j] == ScrewKind::Revolute {
                 1.57
@@ -177,8 +191,8 @@ fn analytic(grads: &ModelGrads, name: &str) -> Vec<f64> {
         "opacity_logits" => f(&grads.opacity_logits),
         "sh" => f(&grads.sh),
         "part_logits" => f(&grads.part_logits),
-        "screw_w" => grads.screw_w.as_flattened().to_vec(),
-        "screw_v" => grads.screw_v.as_flattened().to_vec(),
+        "screw_dir" => grads.screw_dir.as_flattened().to_vec(),
+        "screw_point" => grads.screw_point.as_flattened().to_vec(),
         "gamma_logits" => f(&grads.gamma_logits),
         "angles_raw" => f(&grads.angles_raw),
         _ => unreachable!(),
@@ -262,14 +276,21 @@ fn check_backward_against_reference(sh_degree: u32, seed: u64) {
     }
     // Specific zeros: the inactive screw, the fixed confidence, the dropped
     // Gaussian and, at degree 0, the SH bands that are not rendered.
-    assert_eq!(grads.screw_w[2], [0.0; 3]);
-    assert_eq!(grads.screw_v[2], [0.0; 3]);
+    assert_eq!(grads.screw_dir[2], [0.0; 3]);
+    assert_eq!(grads.screw_point[2], [0.0; 3]);
     assert_eq!(grads.angles_raw[2], 0.0);
     assert_eq!(grads.gamma_logits[2], 0.0);
     assert_eq!(grads.gamma_logits[3], 0.0);
     assert_eq!(grads.means[5], [0.0; 3]);
-    // Prismatic screws have no angular part.
-    assert_eq!(grads.screw_w[1], [0.0; 3]);
+    // Prismatic screws do not use their point.
+    assert_eq!(grads.screw_point[1], [0.0; 3]);
+    assert_eq!(grads.screw_point[3], [0.0; 3]);
+    // Only the direction of `dir` matters, so its gradient is tangent.
+    for j in [0, 1, 3] {
+        let x = DVec3::from_array(screws.items[j].dir);
+        let d = DVec3::from_array(grads.screw_dir[j]);
+        assert!(d.dot(x).abs() <= 1e-9 * d.length(), "screw {j}");
+    }
     if sh_degree == 0 {
         assert!(
             grads
@@ -532,8 +553,8 @@ fn grad_bits(g: &ModelGrads) -> Vec<u64> {
     v.extend(g.opacity_logits.iter().map(|x| x.to_bits() as u64));
     v.extend(g.sh.iter().map(|x| x.to_bits() as u64));
     v.extend(g.part_logits.iter().map(|x| x.to_bits() as u64));
-    v.extend(g.screw_w.as_flattened().iter().map(|x| x.to_bits()));
-    v.extend(g.screw_v.as_flattened().iter().map(|x| x.to_bits()));
+    v.extend(g.screw_dir.as_flattened().iter().map(|x| x.to_bits()));
+    v.extend(g.screw_point.as_flattened().iter().map(|x| x.to_bits()));
     v.extend(g.gamma_logits.iter().map(|x| x.to_bits() as u64));
     v.extend(g.angles_raw.iter().map(|x| x.to_bits() as u64));
     v

@@ -18,6 +18,11 @@
 //!   only the configurations rendered in a step are stepped. A frozen group
 //!   is not stepped at all (its state and step count stay), like an
 //!   optimiser whose `step()` is no longer called.
+//! - The screws are optimised as the official code does: Adam on the raw
+//!   direction and point ([`screwsplat_model::ScrewPrimitive`]), never
+//!   re-normalised. The one departure: a step that would leave a direction
+//!   shorter than [`MIN_DIR_NORM`] is not applied to that direction (its
+//!   moments still advance), since a zero direction defines no axis.
 //! - Structural edits keep the step count and give new rows zero moments,
 //!   as 3DGS's `cat_tensors_to_optimizer`, `_prune_optimizer` and
 //!   `replace_tensor_to_optimizer` do.
@@ -36,6 +41,9 @@ pub const BETA1: f64 = 0.9;
 pub const BETA2: f64 = 0.999;
 /// Adam's denominator epsilon, as 3DGS sets it.
 pub const EPS: f64 = 1e-15;
+
+/// Shortest raw screw direction a step may leave (see the module docs).
+pub const MIN_DIR_NORM: f64 = 1e-6;
 
 /// Elements per parallel work item.
 const CHUNK: usize = 1 << 14;
@@ -69,7 +77,7 @@ pub struct LearningRates {
     pub rotation: f32,
     /// Part logits.
     pub part_logits: f32,
-    /// Raw screw parameters `(w, v)`.
+    /// Raw screw parameters (direction and point).
     pub screw: f32,
     /// Confidence logits.
     pub gamma: f32,
@@ -133,7 +141,7 @@ impl LearningRates {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Frozen {
-    /// Screw parameters `(w, v)`.
+    /// Screw parameters (direction and point).
     pub screws: bool,
     /// Joint angles of every configuration.
     pub angles: bool,
@@ -162,10 +170,10 @@ pub struct Grads {
     pub sh: Vec<f32>,
     /// dL/d(part_logits), `[gaussian][part]`.
     pub part_logits: Vec<f32>,
-    /// dL/d(w) per screw.
-    pub screw_w: Vec<[f64; 3]>,
-    /// dL/d(v) per screw.
-    pub screw_v: Vec<[f64; 3]>,
+    /// dL/d(raw direction) per screw.
+    pub screw_dir: Vec<[f64; 3]>,
+    /// dL/d(raw point) per screw.
+    pub screw_point: Vec<[f64; 3]>,
     /// dL/d(gamma_logit) per screw.
     pub gamma_logits: Vec<f32>,
     /// dL/d(raw joint angle), `[config][screw]`.
@@ -195,8 +203,8 @@ impl Grads {
             opacity_logits: vec![0.0; n],
             sh: vec![0.0; g.sh.len()],
             part_logits: vec![0.0; g.part_logits.len()],
-            screw_w: vec![[0.0; 3]; ns],
-            screw_v: vec![[0.0; 3]; ns],
+            screw_dir: vec![[0.0; 3]; ns],
+            screw_point: vec![[0.0; 3]; ns],
             gamma_logits: vec![0.0; ns],
             angles_raw: vec![0.0; k * ns],
             configs: vec![false; k],
@@ -211,7 +219,7 @@ impl Grads {
 
     /// As [`Self::from_model_grads`], reusing the per-Gaussian buffers.
     pub fn from_model_grads_owned(g: ModelGrads, n_configs: usize) -> Self {
-        let ns = g.screw_w.len();
+        let ns = g.screw_dir.len();
         assert!(
             g.config < n_configs,
             "configuration {} out of range",
@@ -229,8 +237,8 @@ impl Grads {
             opacity_logits: g.opacity_logits,
             sh: g.sh,
             part_logits: g.part_logits,
-            screw_w: g.screw_w,
-            screw_v: g.screw_v,
+            screw_dir: g.screw_dir,
+            screw_point: g.screw_point,
             gamma_logits: g.gamma_logits,
             angles_raw,
             configs,
@@ -250,7 +258,7 @@ impl Grads {
             &g.sh,
             &g.part_logits,
         );
-        self.add_screw_parts(&g.screw_w, &g.screw_v, &g.gamma_logits);
+        self.add_screw_parts(&g.screw_dir, &g.screw_point, &g.gamma_logits);
         for (d, s) in self.angles_raw[g.config * ns..(g.config + 1) * ns]
             .iter_mut()
             .zip(&g.angles_raw)
@@ -283,8 +291,8 @@ impl Grads {
             ("opacity_logits", bad32(&self.opacity_logits)),
             ("sh", bad32(&self.sh)),
             ("part_logits", bad32(&self.part_logits)),
-            ("screw_w", bad64(self.screw_w.as_flattened())),
-            ("screw_v", bad64(self.screw_v.as_flattened())),
+            ("screw_dir", bad64(self.screw_dir.as_flattened())),
+            ("screw_point", bad64(self.screw_point.as_flattened())),
             ("gamma_logits", bad32(&self.gamma_logits)),
             ("angles_raw", bad32(&self.angles_raw)),
         ]
@@ -312,17 +320,17 @@ impl Grads {
         add_into(&mut self.part_logits, parts);
     }
 
-    fn add_screw_parts(&mut self, w: &[[f64; 3]], v: &[[f64; 3]], gamma: &[f32]) {
+    fn add_screw_parts(&mut self, dir: &[[f64; 3]], point: &[[f64; 3]], gamma: &[f32]) {
         assert!(
-            w.len() == self.screw_w.len()
-                && v.len() == self.screw_v.len()
+            dir.len() == self.screw_dir.len()
+                && point.len() == self.screw_point.len()
                 && gamma.len() == self.gamma_logits.len(),
             "gradient shapes differ"
         );
-        for (d, s) in self.screw_w.iter_mut().zip(w) {
+        for (d, s) in self.screw_dir.iter_mut().zip(dir) {
             (0..3).for_each(|a| d[a] += s[a]);
         }
-        for (d, s) in self.screw_v.iter_mut().zip(v) {
+        for (d, s) in self.screw_point.iter_mut().zip(point) {
             (0..3).for_each(|a| d[a] += s[a]);
         }
         for (d, s) in self.gamma_logits.iter_mut().zip(gamma) {
@@ -346,8 +354,8 @@ impl Grads {
             "Gaussian gradients are not shaped like the model ({n} Gaussians)"
         );
         assert!(
-            self.screw_w.len() == ns
-                && self.screw_v.len() == ns
+            self.screw_dir.len() == ns
+                && self.screw_point.len() == ns
                 && self.gamma_logits.len() == ns
                 && self.angles_raw.len() == k * ns
                 && self.configs.len() == k,
@@ -366,7 +374,7 @@ impl AddAssign<&Grads> for Grads {
             &rhs.sh,
             &rhs.part_logits,
         );
-        self.add_screw_parts(&rhs.screw_w, &rhs.screw_v, &rhs.gamma_logits);
+        self.add_screw_parts(&rhs.screw_dir, &rhs.screw_point, &rhs.gamma_logits);
         add_into(&mut self.angles_raw, &rhs.angles_raw);
         assert_eq!(self.configs.len(), rhs.configs.len(), "configuration count");
         for (d, s) in self.configs.iter_mut().zip(&rhs.configs) {
@@ -390,7 +398,7 @@ pub enum Group {
     Sh,
     /// Part logits.
     PartLogits,
-    /// Screw parameters `(w, v)`.
+    /// Screw parameters (direction and point).
     Screws,
     /// Confidence logits.
     Gamma,
@@ -586,8 +594,8 @@ pub struct ModelOptimizer {
     pub(crate) opacity: Moments<f32>,
     pub(crate) sh: Moments<f32>,
     pub(crate) part_logits: Moments<f32>,
-    pub(crate) screw_w: Moments<f64>,
-    pub(crate) screw_v: Moments<f64>,
+    pub(crate) screw_dir: Moments<f64>,
+    pub(crate) screw_point: Moments<f64>,
     pub(crate) gamma: Moments<f32>,
     pub(crate) angles: Moments<f32>,
     sh_stride: usize,
@@ -610,8 +618,8 @@ impl ModelOptimizer {
             opacity: Moments::zeros(n),
             sh: Moments::zeros(n * g.sh_coeffs * 3),
             part_logits: Moments::zeros(n * g.n_parts),
-            screw_w: Moments::zeros(ns * 3),
-            screw_v: Moments::zeros(ns * 3),
+            screw_dir: Moments::zeros(ns * 3),
+            screw_point: Moments::zeros(ns * 3),
             gamma: Moments::zeros(ns),
             angles: Moments::zeros(k * ns),
             sh_stride: g.sh_coeffs * 3,
@@ -675,7 +683,10 @@ impl ModelOptimizer {
                 }
             }
         }
-        for (group, mo) in [("screw_w", &self.screw_w), ("screw_v", &self.screw_v)] {
+        for (group, mo) in [
+            ("screw_dir", &self.screw_dir),
+            ("screw_point", &self.screw_point),
+        ] {
             for got in [mo.m.len(), mo.v.len()] {
                 if got != ns * 3 {
                     return Err(ShapeMismatch {
@@ -699,8 +710,9 @@ impl ModelOptimizer {
     /// One Adam step on every group not `frozen`, with the position
     /// learning rate of training step `step` ([`LearningRates::means_lr`]);
     /// joint angles only for the configurations `grads` marks. Confidences
-    /// of fixed-confidence screws are never updated. Re-normalises the
-    /// screws afterwards.
+    /// of fixed-confidence screws are never updated. Screw parameters stay
+    /// raw (no re-normalisation); a direction update that would leave
+    /// `|dir| < MIN_DIR_NORM` is dropped.
     ///
     /// # Panics
     /// When `grads` or the optimiser state is not shaped like `model`.
@@ -762,25 +774,28 @@ impl ModelOptimizer {
         if !frozen.screws && !items.is_empty() {
             self.steps.screws += 1;
             let t = self.steps.screws;
-            let mut w: Vec<f64> = items.iter().flat_map(|s| s.w).collect();
-            let mut v: Vec<f64> = items.iter().flat_map(|s| s.v).collect();
+            let mut dir: Vec<f64> = items.iter().flat_map(|s| s.dir).collect();
+            let mut point: Vec<f64> = items.iter().flat_map(|s| s.point).collect();
             adam_f64(
-                &mut w,
-                grads.screw_w.as_flattened(),
-                &mut self.screw_w,
+                &mut dir,
+                grads.screw_dir.as_flattened(),
+                &mut self.screw_dir,
                 lr.screw as f64,
                 t,
             );
             adam_f64(
-                &mut v,
-                grads.screw_v.as_flattened(),
-                &mut self.screw_v,
+                &mut point,
+                grads.screw_point.as_flattened(),
+                &mut self.screw_point,
                 lr.screw as f64,
                 t,
             );
             for (j, s) in items.iter_mut().enumerate() {
-                s.w.copy_from_slice(&w[j * 3..j * 3 + 3]);
-                s.v.copy_from_slice(&v[j * 3..j * 3 + 3]);
+                let d = &dir[j * 3..j * 3 + 3];
+                if d.iter().map(|x| x * x).sum::<f64>().sqrt() >= MIN_DIR_NORM {
+                    s.dir.copy_from_slice(d);
+                }
+                s.point.copy_from_slice(&point[j * 3..j * 3 + 3]);
             }
         }
         if !frozen.gamma && !items.is_empty() {
@@ -810,7 +825,6 @@ impl ModelOptimizer {
                 );
             }
         }
-        model.screws.normalize();
     }
 
     /// Rebuilds the per-Gaussian state for a new set of Gaussians: row `r`
@@ -861,8 +875,8 @@ impl ModelOptimizer {
             Group::Sh => self.sh.clear(),
             Group::PartLogits => self.part_logits.clear(),
             Group::Screws => {
-                self.screw_w.clear();
-                self.screw_v.clear();
+                self.screw_dir.clear();
+                self.screw_point.clear();
             }
             Group::Gamma => self.gamma.clear(),
             Group::Angles => self.angles.clear(),
@@ -883,8 +897,8 @@ impl ModelOptimizer {
         let k = model.n_configs();
         self.n_parts = g.n_parts;
         self.part_logits = Moments::zeros(g.part_logits.len());
-        self.screw_w = Moments::zeros(ns * 3);
-        self.screw_v = Moments::zeros(ns * 3);
+        self.screw_dir = Moments::zeros(ns * 3);
+        self.screw_point = Moments::zeros(ns * 3);
         self.gamma = Moments::zeros(ns);
         self.angles = Moments::zeros(k * ns);
         self.steps.angles.resize(k, 0);
@@ -902,8 +916,12 @@ pub enum StateError {
     Format(String),
 }
 
-/// First bytes of an optimiser state file (format version 1).
-const STATE_MAGIC: &[u8; 8] = b"SSOPT\0\x01\0";
+/// First bytes of an optimiser state file (format version 2: screw moments
+/// for the raw direction and point).
+const STATE_MAGIC: &[u8; 8] = b"SSOPT\0\x02\0";
+
+/// Version 1 held screw moments for the normalised `(w, v)`.
+const STATE_MAGIC_V1: &[u8; 8] = b"SSOPT\0\x01\0";
 
 /// What the state file's JSON header holds; the arrays follow it.
 #[derive(Serialize, Deserialize)]
@@ -944,10 +962,10 @@ pub fn save_state(
         &opt.angles.v,
     ];
     let f64s: [&[f64]; 4] = [
-        &opt.screw_w.m,
-        &opt.screw_w.v,
-        &opt.screw_v.m,
-        &opt.screw_v.v,
+        &opt.screw_dir.m,
+        &opt.screw_dir.v,
+        &opt.screw_point.m,
+        &opt.screw_point.v,
     ];
     let mut lens: Vec<usize> = f32s.iter().map(|a| a.len()).collect();
     lens.extend(f64s.iter().map(|a| a.len()));
@@ -1005,6 +1023,12 @@ pub fn load_state(
 ) -> Result<(ModelOptimizer, crate::densify::DensifyStats), StateError> {
     let bytes = std::fs::read(path)?;
     let bad = |m: &str| StateError::Format(m.to_string());
+    if bytes.len() >= 8 && &bytes[..8] == STATE_MAGIC_V1 {
+        return Err(bad(
+            "optimiser state version 1 holds moments of normalised (w, v) screws, \
+             which this build no longer reads; fit the model again",
+        ));
+    }
     if bytes.len() < 16 || &bytes[..8] != STATE_MAGIC {
         return Err(bad("wrong magic number"));
     }
@@ -1080,15 +1104,15 @@ pub fn load_state(
         }
         Ok(Moments { m, v })
     };
-    let (screw_w, screw_v) = (pair64()?, pair64()?);
+    let (screw_dir, screw_point) = (pair64()?, pair64()?);
     let n = opacity.m.len();
     let consistent = means.m.len() == 3 * n
         && quats.m.len() == 4 * n
         && log_scales.m.len() == 3 * n
         && sh.m.len() == h.sh_stride * n
         && part_logits.m.len() == h.n_parts * n
-        && screw_w.m.len() == 3 * gamma.m.len()
-        && screw_v.m.len() == 3 * gamma.m.len()
+        && screw_dir.m.len() == 3 * gamma.m.len()
+        && screw_point.m.len() == 3 * gamma.m.len()
         && angles.m.len() == h.steps.angles.len() * gamma.m.len();
     if !consistent {
         return Err(bad("array shapes disagree"));
@@ -1103,8 +1127,8 @@ pub fn load_state(
         opacity,
         sh,
         part_logits,
-        screw_w,
-        screw_v,
+        screw_dir,
+        screw_point,
         gamma,
         angles,
         sh_stride: h.sh_stride,
@@ -1179,11 +1203,11 @@ mod tests {
         g.opacity_logits.iter_mut().for_each(|v| *v = next());
         g.sh.iter_mut().for_each(|v| *v = next());
         g.part_logits.iter_mut().for_each(|v| *v = next());
-        g.screw_w
+        g.screw_dir
             .as_flattened_mut()
             .iter_mut()
             .for_each(|v| *v = next() as f64);
-        g.screw_v
+        g.screw_point
             .as_flattened_mut()
             .iter_mut()
             .for_each(|v| *v = next() as f64);
@@ -1351,7 +1375,7 @@ mod tests {
     }
 
     #[test]
-    fn fixed_confidence_is_never_updated_and_screws_stay_unit() {
+    fn fixed_confidence_is_never_updated_and_screws_stay_raw() {
         let mut m = model(4, 2);
         m.screws.items[1] = ScrewPrimitive::fixed(Screw::prismatic(glam::DVec3::Y));
         let mut opt = ModelOptimizer::new(&m, LearningRates::default());
@@ -1360,20 +1384,48 @@ mod tests {
             let mut g = grads(&m, step % 2);
             g.gamma_logits.fill(0.0);
             g.add_gamma(&[0.3, 0.3]);
-            // Large gradients, so an unprojected step would leave the sphere.
-            g.screw_w.iter_mut().for_each(|w| *w = [5.0, -3.0, 1.0]);
-            g.screw_v.iter_mut().for_each(|v| *v = [-2.0, 4.0, 1.0]);
+            g.screw_dir.iter_mut().for_each(|w| *w = [5.0, -3.0, 1.0]);
+            g.screw_point[0] = [-2.0, 4.0, 1.0];
+            // What `backward` gives a prismatic screw's point.
+            g.screw_point[1] = [0.0; 3];
             opt.step(&mut m, &g, step as u64, &Frozen::default());
             assert_eq!(m.screws.items[1].gamma_logit, 0.0);
             assert_eq!(m.screws.gamma(1), 1.0);
+            // The evaluated screws are unit whatever the raw values.
             let r = m.screws.screw(0);
             assert!((r.w.length() - 1.0).abs() < 1e-12);
             assert!(r.w.dot(r.v).abs() < 1e-12);
             let p = m.screws.screw(1);
             assert!((p.v.length() - 1.0).abs() < 1e-12 && p.w == glam::DVec3::ZERO);
+            assert_eq!(m.screws.items[1].point, [0.0; 3]);
         }
+        // Plain Adam on the raw values: 20 steps of about lr each.
+        let d = glam::DVec3::from_array(m.screws.items[0].dir);
+        let expected = glam::DVec3::new(-0.06, 0.06, 0.94);
+        assert!(d.abs_diff_eq(expected, 1e-6), "{d}");
+        assert!((d.length() - 1.0).abs() > 1e-3, "not re-normalised");
         assert!(m.screws.items[0].gamma_logit < g0);
         assert_eq!(opt.gamma.m[1], 0.0);
+    }
+
+    #[test]
+    fn a_step_never_leaves_a_zero_direction() {
+        let mut m = model(2, 1);
+        let lr = LearningRates::default();
+        // Adam's first step moves each element by about lr, so this one
+        // would land on zero.
+        m.screws.items[1].dir = [lr.screw as f64, 0.0, 0.0];
+        let mut opt = ModelOptimizer::new(&m, lr);
+        let mut g = Grads::zeros(&m);
+        g.screw_dir[1] = [1.0, 0.0, 0.0];
+        g.screw_dir[0] = [0.0, 1.0, 0.0];
+        opt.step(&mut m, &g, 1, &Frozen::default());
+        assert_eq!(m.screws.items[1].dir, [lr.screw as f64, 0.0, 0.0]);
+        // The other screw stepped as usual, and so did the moments.
+        let d0 = m.screws.items[0].dir;
+        assert!((d0[1] + lr.screw as f64).abs() < 1e-9, "{d0:?}");
+        assert!(opt.screw_dir.m[3] > 0.0);
+        m.screws.validate().unwrap();
     }
 
     #[test]
@@ -1393,8 +1445,8 @@ mod tests {
             opacity_logits: a.opacity_logits.clone(),
             sh: a.sh.clone(),
             part_logits: a.part_logits.clone(),
-            screw_w: a.screw_w.clone(),
-            screw_v: a.screw_v.clone(),
+            screw_dir: a.screw_dir.clone(),
+            screw_point: a.screw_point.clone(),
             gamma_logits: a.gamma_logits.clone(),
             config: 1,
             angles_raw: vec![0.5, -0.5],
@@ -1469,5 +1521,12 @@ mod tests {
         assert!(matches!(load_state(&path), Err(StateError::Format(_))));
         std::fs::write(&path, b"nonsense").unwrap();
         assert!(load_state(&path).is_err());
+        // Version 1 (moments of a normalised (w, v)) is refused by name.
+        bytes[..8].copy_from_slice(STATE_MAGIC_V1);
+        std::fs::write(&path, &bytes).unwrap();
+        let Err(StateError::Format(msg)) = load_state(&path) else {
+            panic!("version 1 state accepted")
+        };
+        assert!(msg.contains("version 1"), "{msg}");
     }
 }

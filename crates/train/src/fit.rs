@@ -160,7 +160,8 @@ impl<'a> Trainer<'a> {
                 .screws
                 .items
                 .iter()
-                .map(|s| ScrewPrimitive::fixed(s.screw()))
+                // Same raw draws, confidence fixed at 1.
+                .map(|s| s.with_fixed_confidence())
                 .collect();
             model.screws = Screws { items };
             model.angles = JointAngles::for_screws(k, &model.screws);

@@ -94,7 +94,7 @@ pub fn joints(model: &Model, min_confidence: f32) -> Vec<JointReport> {
     let mut out: Vec<JointReport> = (0..model.screws.len())
         .filter(|&j| model.screws.gamma(j) > min_confidence)
         .map(|j| {
-            let s = model.screws.screw(j).normalized();
+            let s = model.screws.screw(j);
             let angles: Vec<f64> = (0..model.n_configs())
                 .map(|k| model.angles.angle(k, j))
                 .collect();

@@ -4,7 +4,7 @@
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use screwsplat_math::Screw;
+use screwsplat_math::{Screw, ScrewKind};
 use screwsplat_model::{JointAngles, PartGaussians, ScrewPrimitive, Screws};
 
 pub fn rng(seed: u64) -> ChaCha8Rng {
@@ -42,17 +42,39 @@ pub fn gaussians(
 }
 
 /// Four screws: an active revolute, an active prismatic, an inactive
-/// revolute (confidence 0.05) and a prismatic with fixed confidence.
+/// revolute (confidence 0.05) and a prismatic with fixed confidence. The raw
+/// directions are not unit and the revolute point is not the axis point
+/// nearest the origin, so gradients see the whole raw-to-unit map.
 pub fn four_screws() -> Screws {
+    let raw = |mut p: ScrewPrimitive, scale: f64, along: f64| {
+        let d = DVec3::from_array(p.dir);
+        if p.kind == ScrewKind::Revolute {
+            p.point = (DVec3::from_array(p.point) + d * along).to_array();
+        }
+        p.dir = (d * scale).to_array();
+        p
+    };
     Screws {
         items: vec![
-            ScrewPrimitive::new(
-                Screw::revolute(DVec3::new(0.3, -0.5, 0.8), DVec3::new(0.1, 0.2, -0.1)),
-                0.8,
+            raw(
+                ScrewPrimitive::new(
+                    Screw::revolute(DVec3::new(0.3, -0.5, 0.8), DVec3::new(0.1, 0.2, -0.1)),
+                    0.8,
+                ),
+                0.6,
+                0.25,
             ),
-            ScrewPrimitive::new(Screw::prismatic(DVec3::new(-0.2, 0.9, 0.3)), 0.6),
+            raw(
+                ScrewPrimitive::new(Screw::prismatic(DVec3::new(-0.2, 0.9, 0.3)), 0.6),
+                1.7,
+                0.0,
+            ),
             ScrewPrimitive::new(Screw::revolute(DVec3::X, DVec3::ZERO), 0.05),
-            ScrewPrimitive::fixed(Screw::prismatic(DVec3::new(0.5, 0.1, -0.7))),
+            raw(
+                ScrewPrimitive::fixed(Screw::prismatic(DVec3::new(0.5, 0.1, -0.7))),
+                0.4,
+                0.0,
+            ),
         ],
     }
 }
