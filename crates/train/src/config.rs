@@ -33,7 +33,7 @@ pub struct TrainConfig {
     /// for `fast` unless given explicitly.
     #[arg(long, value_enum, default_value_t = Preset::Fast, help_heading = "Schedule")]
     pub preset: Preset,
-    /// Total optimisation steps (default: 30000 for paper, 4000 for fast).
+    /// Total optimisation steps (default: 30000 for paper, 8000 for fast).
     #[arg(long, help_heading = "Schedule")]
     pub iterations: Option<u64>,
     /// Seed for every random choice.
@@ -148,7 +148,7 @@ impl Default for TrainConfig {
 /// Steps of the paper's schedule.
 pub const PAPER_ITERATIONS: u64 = 30_000;
 /// Steps of the fast preset.
-pub const FAST_ITERATIONS: u64 = 4_000;
+pub const FAST_ITERATIONS: u64 = 8_000;
 
 /// The schedule with every step count in absolute steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
