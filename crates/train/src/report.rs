@@ -44,7 +44,7 @@ pub struct RunReport {
     pub configurations: Vec<String>,
     /// Steps run.
     pub iterations: u64,
-    /// Wall-clock seconds of the fit (all sessions of a resumed run).
+    /// Wall-clock seconds of the fit (summed over the legs of a resumed run).
     pub seconds: f64,
     /// Peak resident memory of the process in MiB.
     pub peak_memory_mib: f64,
