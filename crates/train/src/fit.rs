@@ -74,6 +74,16 @@ pub struct StepInfo {
     pub confident: String,
 }
 
+/// Per-step values summed between log records.
+#[derive(Debug, Clone, Copy, Default)]
+struct Window {
+    loss: f64,
+    psnr: f64,
+    l1: f64,
+    ssim: f64,
+    steps: u64,
+}
+
 /// Trainable state of a run.
 pub struct Trainer<'a> {
     /// The dataset.
@@ -94,8 +104,8 @@ pub struct Trainer<'a> {
     pub raster: RasterConfig,
     frames: Vec<(usize, usize)>,
     backend: CpuBackend,
-    /// Sum of losses and PSNRs since the last log record.
-    window: (f64, f64, f64, u64),
+    /// Sums since the last log record.
+    window: Window,
 }
 
 /// Seeded generator for a purpose and step, so that nothing random has to
@@ -198,7 +208,7 @@ impl<'a> Trainer<'a> {
             },
             frames,
             backend: CpuBackend,
-            window: (0.0, 0.0, 0.0, 0),
+            window: Window::default(),
         })
     }
 
@@ -263,6 +273,21 @@ impl<'a> Trainer<'a> {
         let (loss, dimg) = loss_and_grad(&fwd.images.rgb, &target, w, h, self.config.lambda_dssim)
             .map_err(render_err)?;
         let psnr = psnr_db(&fwd.images.rgb, &target) as f32;
+        let l1 = fwd
+            .images
+            .rgb
+            .iter()
+            .zip(&target)
+            .map(|(a, b)| (a - b).abs() as f64)
+            .sum::<f64>()
+            / target.len().max(1) as f64;
+        // The loss is (1 - lambda) L1 + lambda (1 - SSIM), so SSIM follows.
+        let lambda = self.config.lambda_dssim as f64;
+        let ssim = if lambda > 0.0 {
+            1.0 - (loss as f64 - (1.0 - lambda) * l1) / lambda
+        } else {
+            f64::NAN
+        };
         if !loss.is_finite() {
             return Err(self.non_finite("the image loss"));
         }
@@ -303,9 +328,11 @@ impl<'a> Trainer<'a> {
         }
         self.step += 1;
         self.after_step()?;
-        self.window.0 += total as f64;
-        self.window.1 += psnr as f64;
-        self.window.3 += 1;
+        self.window.loss += total as f64;
+        self.window.psnr += psnr as f64;
+        self.window.l1 += l1;
+        self.window.ssim += ssim;
+        self.window.steps += 1;
         Ok((total, psnr))
     }
 
@@ -407,13 +434,13 @@ impl<'a> Trainer<'a> {
 
     /// A log record averaging the steps since the previous one.
     pub fn take_record(&mut self, started: &Instant, steps_per_second: f32) -> LogRecord {
-        let n = self.window.3.max(1) as f64;
+        let n = self.window.steps.max(1) as f64;
         let rec = LogRecord {
             step: self.step,
-            loss: (self.window.0 / n) as f32,
-            l1: 0.0,
-            ssim: 0.0,
-            psnr: (self.window.1 / n) as f32,
+            loss: (self.window.loss / n) as f32,
+            l1: (self.window.l1 / n) as f32,
+            ssim: (self.window.ssim / n) as f32,
+            psnr: (self.window.psnr / n) as f32,
             gaussians: self.model.gaussians.len(),
             confidences: (0..self.model.screws.len())
                 .map(|j| self.model.screws.gamma(j))
@@ -432,7 +459,7 @@ impl<'a> Trainer<'a> {
             phase: phase(&self.schedule, self.step).to_string(),
             steps_per_second,
         };
-        self.window = (0.0, 0.0, 0.0, 0);
+        self.window = Window::default();
         rec
     }
 }
