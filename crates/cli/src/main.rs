@@ -28,11 +28,15 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run the main job on a built-in example: synthesise the laptop and show what was made.
+    /// Run the main job on a built-in example: synthesise the laptop at
+    /// 160x120, recover its joint with the fast preset, compare with the truth.
     Demo {
-        /// Output folder for the demo dataset.
+        /// Output folder: the dataset goes to OUT/data, the fit to OUT/run.
         #[arg(long, default_value = "screwsplat-demo")]
         out: PathBuf,
+        /// Optimisation steps (default: the fast preset's).
+        #[arg(long)]
+        iterations: Option<u64>,
     },
     /// Render a dataset of an articulated object on the paper's camera rig.
     Synth(SynthArgs),
@@ -136,7 +140,7 @@ fn run(cli: Cli) -> Result<()> {
             .context("cannot configure the thread pool")?;
     }
     match cli.command {
-        Command::Demo { out } => demo(&out, cli.quiet),
+        Command::Demo { out, iterations } => demo(&out, iterations, cli.quiet),
         Command::Synth(a) => synth(&a, cli.quiet).map(|_| ()),
         Command::Info { dataset } => {
             let ds = read_dataset(&dataset)?;
@@ -240,10 +244,10 @@ fn synth(a: &SynthArgs, quiet: bool) -> Result<PathBuf> {
     Ok(a.out.clone())
 }
 
-fn demo(out: &Path, quiet: bool) -> Result<()> {
+fn demo(out: &Path, iterations: Option<u64>, quiet: bool) -> Result<()> {
     let args = SynthArgs {
         object: "laptop".into(),
-        out: out.to_path_buf(),
+        out: out.join("data"),
         width: 160,
         height: 120,
         configs: 5,
@@ -264,6 +268,22 @@ fn demo(out: &Path, quiet: bool) -> Result<()> {
     println!(
         "A contact sheet of the renders is at {}.",
         dir.join("contact_sheet.png").display()
+    );
+    let run = out.join("run");
+    println!(
+        "Fitting with the fast preset into {} (a few minutes on two cores)...",
+        run.display()
+    );
+    let config = TrainConfig {
+        iterations,
+        ..TrainConfig::default()
+    };
+    let rep = fit_dataset(&ds, &dir, &run, config, false, true, quiet)?;
+    print_joints(&rep, &ds);
+    println!(
+        "Report: {}; training curves: {}",
+        run.join("report.json").display(),
+        run.join("curves.png").display()
     );
     Ok(())
 }
@@ -313,12 +333,18 @@ fn fit_dataset(
 /// Prints recovered joints, and beside them the ground truth when the
 /// dataset has it.
 fn print_joints(rep: &RunReport, ds: &Dataset) {
-    use screwsplat_eval::{JointLine, match_joints, value_error};
+    use screwsplat_eval::{JointLine, compare_joints};
     use screwsplat_math::glam::DVec3;
     println!(
         "fit: {} steps in {:.0} s, {} Gaussians, training PSNR {:.2} dB, peak memory {:.0} MiB",
         rep.iterations, rep.seconds, rep.gaussians, rep.train_psnr, rep.peak_memory_mib
     );
+    let folds = rep.extra["folds"]["applied"]
+        .as_array()
+        .map_or(0, |f| f.len());
+    if folds > 0 {
+        println!("folded {folds} redundant screw(s) at the pruning step");
+    }
     println!("recovered joints: {}", rep.joints.len());
     for (i, j) in rep.joints.iter().enumerate() {
         println!(
@@ -365,23 +391,24 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
         })
         .collect();
     println!("ground truth: {} joint(s)", truth.len());
-    for m in match_joints(&truth, &rec) {
+    let truth_values: Vec<Vec<f64>> = gt.joints.iter().map(|g| g.values.clone()).collect();
+    let rec_values: Vec<Vec<f64>> = rep.joints.iter().map(|j| j.angles.clone()).collect();
+    for c in compare_joints(&truth, &truth_values, &rec, &rec_values) {
+        let m = &c.matched;
         let g = &gt.joints[m.truth];
         match m.recovered {
             None => println!("  {} ({}): NOT RECOVERED", g.name, g.kind.as_str()),
             Some(r) => {
                 let j = &rep.joints[r];
-                let sign = DVec3::from_array(j.axis).dot(g.axis).signum();
-                let ve = value_error(&j.angles, &g.values, sign);
                 let (ve_s, pos) = if g.kind == screwsplat_data::JointType::Revolute {
                     (
-                        format!("{:.2} deg", ve.to_degrees()),
+                        format!("{:.2} deg", c.value_error.to_degrees()),
                         m.position_error
                             .map(|p| format!(", position error {:.1} mm", p * 1000.0))
                             .unwrap_or_default(),
                     )
                 } else {
-                    (format!("{:.1} mm", ve * 1000.0), String::new())
+                    (format!("{:.1} mm", c.value_error * 1000.0), String::new())
                 };
                 println!(
                     "  {} ({}) -> [{r}] {}{}: axis error {:.2} deg{pos}, value error {ve_s}",

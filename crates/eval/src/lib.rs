@@ -197,6 +197,47 @@ pub fn match_joints(truth: &[JointLine], recovered: &[JointLine]) -> Vec<JointMa
         .collect()
 }
 
+/// A matched joint with its value error too.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointComparison {
+    /// The axis and position comparison.
+    #[serde(flatten)]
+    pub matched: JointMatch,
+    /// Largest joint value error over the configurations (radians or scene
+    /// units), after removing sign and offset; NaN when unmatched.
+    pub value_error: f64,
+}
+
+/// [`match_joints`], then the value error of every matched pair, with the
+/// sign taken from the axes. `*_values[j]` holds joint `j`'s value per
+/// configuration.
+pub fn compare_joints(
+    truth: &[JointLine],
+    truth_values: &[Vec<f64>],
+    recovered: &[JointLine],
+    recovered_values: &[Vec<f64>],
+) -> Vec<JointComparison> {
+    match_joints(truth, recovered)
+        .into_iter()
+        .map(|m| {
+            let value_error = match m.recovered {
+                Some(r) => {
+                    let sign = recovered[r].axis.dot(truth[m.truth].axis).signum();
+                    match (truth_values.get(m.truth), recovered_values.get(r)) {
+                        (Some(t), Some(v)) => value_error(v, t, sign),
+                        _ => f64::NAN,
+                    }
+                }
+                None => f64::NAN,
+            };
+            JointComparison {
+                matched: m,
+                value_error,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -255,5 +296,25 @@ mod tests {
         let a = hungarian(&c);
         let total: f64 = a.iter().enumerate().map(|(r, c_)| c[r][c_.unwrap()]).sum();
         assert_eq!(total, 5.0);
+    }
+
+    #[test]
+    fn comparison_adds_value_errors_with_the_axis_sign() {
+        let l = |axis| JointLine {
+            revolute: true,
+            axis,
+            point: DVec3::ZERO,
+        };
+        let c = compare_joints(
+            &[l(DVec3::Z)],
+            &[vec![0.0, 0.5, 1.0]],
+            &[l(-DVec3::Z), l(DVec3::X)],
+            &[vec![0.1, -0.4, -0.9], vec![0.0, 0.0, 0.0]],
+        );
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].matched.recovered, Some(0));
+        assert!(c[0].value_error < 1e-12);
+        let none = compare_joints(&[l(DVec3::Z)], &[vec![0.0, 1.0]], &[], &[]);
+        assert!(none[0].value_error.is_nan());
     }
 }

@@ -27,7 +27,7 @@ mod replicate;
 pub use error::ModelError;
 pub use io::{MODEL_FORMAT_VERSION, MODEL_MAGIC, load_model, save_model};
 pub use knn::nearest_neighbour_log_scales;
-pub use model::{Model, PruneReport};
+pub use model::{FoldTarget, Model, PruneReport};
 pub use params::{
     JointAngles, PartGaussians, ScrewPrimitive, Screws, angle_bounds, bounded_angle,
     bounded_angle_derivative, sigmoid,

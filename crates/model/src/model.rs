@@ -269,6 +269,143 @@ impl Model {
     }
 }
 
+impl Model {
+    /// Whether Gaussian `i` has a replica at or above `min_alpha` effective
+    /// opacity in some configuration; screws at or below `active_gamma` are
+    /// not rendered. A Gaussian without one is culled in every render, so it
+    /// receives no gradient and can never become visible again unless part
+    /// probabilities are renormalised.
+    pub fn is_visible(&self, i: usize, min_alpha: f32, active_gamma: f32) -> bool {
+        let g = &self.gaussians;
+        let probs = g.part_probs(i);
+        let sigma = g.opacity(i);
+        (0..g.n_parts).any(|p| {
+            let gamma = if p == 0 {
+                1.0
+            } else {
+                let gm = self.screws.gamma(p - 1);
+                if gm <= active_gamma {
+                    return false;
+                }
+                gm
+            };
+            sigma * probs[p] * gamma >= min_alpha
+        })
+    }
+
+    /// Removes every Gaussian [`Model::is_visible`] rejects; renders do not
+    /// change. Returns which Gaussians were kept.
+    pub fn remove_invisible(&mut self, min_alpha: f32, active_gamma: f32) -> Vec<bool> {
+        let keep: Vec<bool> = (0..self.gaussians.len())
+            .map(|i| self.is_visible(i, min_alpha, active_gamma))
+            .collect();
+        self.gaussians.retain(&keep);
+        keep
+    }
+}
+
+/// Where [`Model::fold_screw`] sends the Gaussians of the screw it removes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FoldTarget {
+    /// The base, frozen where the screw put them in `config`.
+    Base {
+        /// Configuration whose pose is kept.
+        config: usize,
+    },
+    /// Another screw: the Gaussians are re-expressed so that in `config`
+    /// they sit where the removed screw put them, and move with `screw`
+    /// from there.
+    Screw {
+        /// Index of the screw that takes them over.
+        screw: usize,
+        /// Configuration where both motions are made to agree.
+        config: usize,
+    },
+}
+
+impl Model {
+    /// Removes screw `j` and hands the Gaussians that belong to it to
+    /// `target`, keeping their opacity share. Used to drop a screw that
+    /// duplicates another one or whose motion the images do not need.
+    /// Returns `false` (and changes nothing) when the indices are invalid.
+    pub fn fold_screw(&mut self, j: usize, target: FoldTarget) -> bool {
+        let ns = self.screws.len();
+        let k = self.n_configs();
+        let (t_part, config) = match target {
+            FoldTarget::Base { config } => (0, config),
+            FoldTarget::Screw { screw, config } => (screw + 1, config),
+        };
+        if j >= ns || config >= k || t_part == j + 1 || t_part > ns {
+            return false;
+        }
+        let from = self.screws.screw(j).exp(self.angles.angle(config, j));
+        let motion = if t_part == 0 {
+            from
+        } else {
+            let to = self
+                .screws
+                .screw(t_part - 1)
+                .exp(self.angles.angle(config, t_part - 1));
+            to.inverse() * from
+        };
+        let gamma_t = if t_part == 0 {
+            1.0
+        } else {
+            self.screws.gamma(t_part - 1) as f64
+        };
+        let gamma_p = self.screws.gamma(j) as f64;
+        let np = self.gaussians.n_parts;
+        let p = j + 1;
+        for i in 0..self.gaussians.len() {
+            if self.dominant_part(i) != p {
+                // Its share of part `p` goes; the opacity drops with it so
+                // that the shares of the other parts, renormalised once the
+                // column is gone, render exactly as before.
+                let probs = self.gaussians.part_probs(i);
+                let ol = &mut self.gaussians.opacity_logits[i];
+                let sigma = 1.0 / (1.0 + (-(*ol as f64)).exp());
+                let s = (sigma * (1.0 - probs[p] as f64)).clamp(1e-7, 1.0 - 1e-7);
+                *ol = (s / (1.0 - s)).ln() as f32;
+                continue;
+            }
+            move_gaussian(&mut self.gaussians, i, &motion);
+            let l = &mut self.gaussians.part_logits[i * np..(i + 1) * np];
+            let (a, b) = (l[t_part] as f64, l[p] as f64);
+            let mx = a.max(b);
+            let (ea, eb) = ((a - mx).exp(), (b - mx).exp());
+            l[t_part] = (mx + (ea + eb).ln()) as f32;
+            let ol = &mut self.gaussians.opacity_logits[i];
+            let sigma = 1.0 / (1.0 + (-(*ol as f64)).exp());
+            let s = (sigma * (ea * gamma_t + eb * gamma_p) / ((ea + eb) * gamma_t))
+                .clamp(1e-7, 1.0 - 1e-7);
+            *ol = (s / (1.0 - s)).ln() as f32;
+        }
+        // Drop the column of part `p` and the screw itself.
+        let old = std::mem::take(&mut self.gaussians.part_logits);
+        self.gaussians.part_logits = old
+            .chunks_exact(np)
+            .flat_map(|row| {
+                row.iter()
+                    .enumerate()
+                    .filter(|(c, _)| *c != p)
+                    .map(|(_, v)| *v)
+            })
+            .collect();
+        self.gaussians.n_parts = np - 1;
+        let kept: Vec<usize> = (0..ns).filter(|&s| s != j).collect();
+        let kinds: Vec<ScrewKind> = kept.iter().map(|&s| self.screws.items[s].kind).collect();
+        let mut angles = JointAngles::new(k, &kinds);
+        for c in 0..k {
+            for (nj, &oj) in kept.iter().enumerate() {
+                angles.set_angle(c, nj, self.angles.angle(c, oj));
+            }
+        }
+        self.screws.items.remove(j);
+        self.angles = angles;
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -380,5 +517,114 @@ mod tests {
         assert_eq!(m.gaussians.len(), 200);
         assert_eq!(m.screws.len(), 1);
         assert_eq!(m.angles.n_screws(), 1);
+    }
+
+    #[test]
+    fn folding_a_duplicate_screw_keeps_every_configuration() {
+        let mut m = one_hot_model();
+        // Screw 1 duplicates screw 0 with the opposite direction sign, so
+        // its angles are negated: the same motion.
+        let s0 = m.screws.items[0];
+        m.screws.items[1] = crate::ScrewPrimitive {
+            dir: s0.dir.map(|v| -v),
+            point: s0.point,
+            kind: s0.kind,
+            ..m.screws.items[1]
+        };
+        m.angles = JointAngles::for_screws(3, &m.screws);
+        for (k, a) in [0.3, -0.2, 0.5].into_iter().enumerate() {
+            m.angles.set_angle(k, 0, a);
+            m.angles.set_angle(k, 1, -a);
+        }
+        let before: Vec<_> = (0..3).map(|k| render(&m, k)).collect();
+        assert!(m.fold_screw(
+            1,
+            FoldTarget::Screw {
+                screw: 0,
+                config: 2
+            }
+        ));
+        assert_eq!(m.screws.len(), 1);
+        assert_eq!(m.gaussians.n_parts, 2);
+        assert_eq!(m.gaussians.part_logits.len(), 2 * m.gaussians.len());
+        for (k, b) in before.iter().enumerate() {
+            let d = max_diff(b, &render(&m, k));
+            assert!(d < 2e-3, "configuration {k} changed by {d}");
+        }
+    }
+
+    #[test]
+    fn folding_into_the_base_keeps_the_chosen_configuration() {
+        let mut m = one_hot_model();
+        let before = render(&m, 1);
+        let other = render(&m, 2);
+        assert!(m.fold_screw(0, FoldTarget::Base { config: 1 }));
+        assert_eq!(m.screws.len(), 1);
+        assert_eq!(m.screws.items[0].kind, ScrewKind::Prismatic);
+        let d = max_diff(&before, &render(&m, 1));
+        assert!(d < 2e-3, "render changed by {d}");
+        // The folded part no longer moves, so another configuration differs.
+        assert!(max_diff(&other, &render(&m, 2)) > 0.05);
+        assert!(!m.fold_screw(3, FoldTarget::Base { config: 0 }));
+        assert!(!m.fold_screw(
+            0,
+            FoldTarget::Screw {
+                screw: 0,
+                config: 0
+            }
+        ));
+    }
+
+    /// Gives some Gaussians mixed part probabilities.
+    fn mix_parts(m: &mut Model) {
+        for i in (0..m.gaussians.len()).step_by(4) {
+            let l = &mut m.gaussians.part_logits[i * 3..i * 3 + 3];
+            l.copy_from_slice(&[0.3, -0.2, 0.1]);
+        }
+    }
+
+    #[test]
+    fn folding_keeps_the_other_shares_of_every_other_gaussian() {
+        let mut m = one_hot_model();
+        mix_parts(&mut m);
+        let before = m.clone();
+        assert!(m.fold_screw(1, FoldTarget::Base { config: 0 }));
+        let mut checked = 0;
+        for i in 0..m.gaussians.len() {
+            if before.dominant_part(i) == 2 {
+                continue;
+            }
+            let (p0, p1) = (before.gaussians.part_probs(i), m.gaussians.part_probs(i));
+            let (s0, s1) = (before.gaussians.opacity(i), m.gaussians.opacity(i));
+            for (q0, q1) in [(0, 0), (1, 1)] {
+                let (a, b) = (s0 * p0[q0], s1 * p1[q1]);
+                assert!(
+                    (a - b).abs() < 1e-5 * a.max(1e-3),
+                    "Gaussian {i}: {a} vs {b}"
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked > 150);
+    }
+
+    #[test]
+    fn removing_invisible_gaussians_changes_no_render() {
+        let mut m = one_hot_model();
+        mix_parts(&mut m);
+        for i in (0..m.gaussians.len()).step_by(3) {
+            m.gaussians.opacity_logits[i] = -6.5; // sigma 0.0015 < 1/255
+        }
+        let before: Vec<_> = (0..3).map(|k| render(&m, k)).collect();
+        let n = m.gaussians.len();
+        let keep = m.remove_invisible(1.0 / 255.0, 0.1);
+        let removed = keep.iter().filter(|k| !**k).count();
+        assert_eq!(removed, n.div_ceil(3));
+        assert_eq!(m.gaussians.len(), n - removed);
+        assert_eq!(m.gaussians.part_logits.len(), m.gaussians.len() * 3);
+        for (k, b) in before.iter().enumerate() {
+            let d = max_diff(b, &render(&m, k));
+            assert!(d < 1e-6, "configuration {k} changed by {d}");
+        }
     }
 }

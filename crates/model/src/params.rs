@@ -118,6 +118,30 @@ impl PartGaussians {
         self.part_logits.extend_from_slice(part_logits);
     }
 
+    /// Keeps the Gaussians where `keep` is true, in order.
+    ///
+    /// # Panics
+    /// When `keep` does not hold one flag per Gaussian.
+    pub fn retain(&mut self, keep: &[bool]) {
+        assert_eq!(keep.len(), self.len(), "one flag per Gaussian");
+        fn rows<T: Copy>(v: &mut Vec<T>, keep: &[bool], stride: usize) {
+            let mut w = 0;
+            for (i, &k) in keep.iter().enumerate() {
+                if k {
+                    v.copy_within(i * stride..(i + 1) * stride, w * stride);
+                    w += 1;
+                }
+            }
+            v.truncate(w * stride);
+        }
+        rows(&mut self.means, keep, 1);
+        rows(&mut self.quats, keep, 1);
+        rows(&mut self.log_scales, keep, 1);
+        rows(&mut self.opacity_logits, keep, 1);
+        rows(&mut self.sh, keep, self.sh_coeffs * 3);
+        rows(&mut self.part_logits, keep, self.n_parts);
+    }
+
     /// Part logits of Gaussian `i`.
     pub fn logits(&self, i: usize) -> &[f32] {
         &self.part_logits[i * self.n_parts..(i + 1) * self.n_parts]

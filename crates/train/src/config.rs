@@ -99,6 +99,15 @@ pub struct TrainConfig {
     /// Prismatic screws whose range is at or below this (scene units) are pruned.
     #[arg(long, default_value_t = 0.03, help_heading = "Screws")]
     pub min_range_prismatic: f64,
+    /// At the pruning step, also fold away each screw whose Gaussians can go
+    /// to the base or to a parallel screw of the same type while the image
+    /// loss rises by at most this fraction; 0 turns it off and keeps the
+    /// official pruning alone.
+    #[arg(long, default_value_t = 0.25, help_heading = "Screws")]
+    pub fold_tolerance: f64,
+    /// Training views per configuration on which a fold's loss is measured.
+    #[arg(long, default_value_t = 12, help_heading = "Screws")]
+    pub fold_views: usize,
     /// Multiplier on the learning rates of joint angles, screws and
     /// confidences (default 1, the official rates). Shorter schedules leave
     /// angles less room to travel and confidences less time to fall.
@@ -138,6 +147,8 @@ impl Default for TrainConfig {
             min_confidence: 0.1,
             min_range_revolute: 0.1,
             min_range_prismatic: 0.03,
+            fold_tolerance: 0.25,
+            fold_views: 12,
             motion_lr_scale: None,
             checkpoint_every: 500,
             log_every: 50,

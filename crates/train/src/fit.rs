@@ -106,6 +106,10 @@ pub struct Trainer<'a> {
     backend: CpuBackend,
     /// Sums since the last log record.
     window: Window,
+    /// Redundant screws folded at the pruning step.
+    pub folds: crate::redundancy::FoldSearch,
+    /// Invisible Gaussians removed at the pruning step.
+    pub pruned_invisible: usize,
 }
 
 /// Seeded generator for a purpose and step, so that nothing random has to
@@ -209,6 +213,8 @@ impl<'a> Trainer<'a> {
             frames,
             backend: CpuBackend,
             window: Window::default(),
+            folds: Default::default(),
+            pruned_invisible: 0,
         })
     }
 
@@ -408,6 +414,33 @@ impl<'a> Trainer<'a> {
                 self.config.min_range_prismatic,
             );
             self.optimizer.select_rows(&report.kept_gaussians);
+            // Gaussians culled in every render from here on get no gradient
+            // and stay invisible: dropping them changes nothing but time.
+            let visible = self
+                .model
+                .remove_invisible(self.raster.alpha_min, self.config.min_confidence);
+            self.optimizer.select_rows(&visible);
+            self.pruned_invisible = visible.iter().filter(|v| !**v).count();
+            if self.config.fold_tolerance > 0.0 && self.config.spawn.is_none() {
+                let views = crate::redundancy::FoldViews::new(self.dataset, self.config.fold_views);
+                let cfg = crate::redundancy::FoldConfig {
+                    tolerance: self.config.fold_tolerance,
+                    lambda_dssim: self.config.lambda_dssim,
+                    ..Default::default()
+                };
+                let ropts = self.replicate_options();
+                self.folds = crate::redundancy::fold_redundant(
+                    &mut self.model,
+                    &views,
+                    &self.raster,
+                    &ropts,
+                    &cfg,
+                )
+                .map_err(|e| TrainError::Render {
+                    step: done,
+                    message: e.to_string(),
+                })?;
+            }
             self.optimizer.reset_screw_state(&self.model);
             for g in [Group::Means, Group::Quats, Group::Opacity] {
                 self.optimizer.zero_moments(g);

@@ -7,6 +7,7 @@ pub mod config;
 pub mod densify;
 pub mod fit;
 pub mod log;
+pub mod redundancy;
 pub mod report;
 pub mod run;
 

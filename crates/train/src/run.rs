@@ -46,7 +46,7 @@ fn save_checkpoint(t: &Trainer<'_>, dir: &Path, seconds: f64) -> Result<(), Trai
     let p = run_paths(dir);
     crate::adam::save_state(&p.optimizer, &t.optimizer, &t.stats)
         .map_err(|e| io_err(&p.optimizer, e))?;
-    let extra = serde_json::json!({"step": t.step, "seconds": seconds});
+    let extra = serde_json::json!({"step": t.step, "seconds": seconds, "folds": t.folds, "pruned_invisible": t.pruned_invisible});
     // The model is written last: a checkpoint counts once its model exists
     // and names the step the optimiser file was saved at.
     save_model(&p.checkpoint, &t.model, &extra).map_err(|e| io_err(&p.checkpoint, e))
@@ -90,6 +90,8 @@ pub fn fit(
         t.stats = stats;
         t.step = extra["step"].as_u64().unwrap_or(0);
         seconds_before = extra["seconds"].as_f64().unwrap_or(0.0);
+        t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
+        t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
         resumed_at = Some(t.step);
         TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
     } else {
@@ -226,6 +228,8 @@ fn report(
             "config": t.config,
             "schedule": t.schedule,
             "resumed_at": resumed_at,
+            "folds": t.folds,
+            "pruned_invisible": t.pruned_invisible,
         }),
     }
 }
