@@ -11,6 +11,8 @@ use screwsplat_synth::{
 use screwsplat_train::{FitOptions, RunReport, TrainConfig};
 use std::path::{Path, PathBuf};
 
+mod plan;
+
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
 /// splats) from RGB images of an object in a few joint configurations.
 #[derive(Parser)]
@@ -50,6 +52,8 @@ enum Command {
     Objects,
     /// Recover parts and joints from a dataset (ScrewSplat optimisation).
     Fit(FitArgs),
+    /// Plan a Franka Panda trajectory that moves one recovered joint.
+    Plan(plan::PlanArgs),
 }
 
 #[derive(clap::Args)]
@@ -161,6 +165,7 @@ fn run(cli: Cli) -> Result<()> {
             print_joints(&rep, &ds);
             Ok(())
         }
+        Command::Plan(a) => plan::plan(&a),
         Command::Objects => {
             for n in builtin::BUILTIN_NAMES {
                 println!("{n:12} {}", builtin::describe(n).unwrap_or(""));

@@ -1,0 +1,239 @@
+//! `screwsplat plan`: a gripper trajectory that moves one recovered joint.
+
+use anyhow::{Context, Result, bail};
+use screwsplat_manip::{Panda, TrajectoryOptions, affordance, trajectory};
+use screwsplat_math::glam::{DMat3, DVec3};
+use screwsplat_math::{Camera, Rigid, ScrewKind, paper_rig};
+use screwsplat_model::{JointAngles, Model, ReplicateOptions, load_model, replicate};
+use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+use screwsplat_train::RunReport;
+use screwsplat_viz::Canvas;
+use std::path::{Path, PathBuf};
+
+/// Arguments of `plan`.
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// Run folder of a fit (model.ssm and report.json).
+    pub run: PathBuf,
+    /// Joint to move: its index in report.json.
+    #[arg(long)]
+    pub joint: usize,
+    /// Start value (radians or scene units, as report.json's angles).
+    #[arg(long, allow_hyphen_values = true)]
+    pub from: f64,
+    /// Goal value (same units).
+    #[arg(long, allow_hyphen_values = true)]
+    pub to: f64,
+    /// Robot base in the object's frame: `x,y,z[,yaw_degrees]`.
+    #[arg(long, default_value = "-0.6,0,-0.2,0", allow_hyphen_values = true)]
+    pub base_pose: String,
+    /// Waypoints, both ends included.
+    #[arg(long, default_value_t = 20)]
+    pub waypoints: usize,
+    /// Approach offset before the start, in joint units (default 0.1 rad or 0.03 m).
+    #[arg(long)]
+    pub approach: Option<f64>,
+    /// Rig camera (0-47) for the picture of the path.
+    #[arg(long, default_value_t = 3)]
+    pub camera: usize,
+    /// Output JSON file; the picture goes beside it as `<stem>.png`.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Parses `x,y,z[,yaw_degrees]` into a base pose.
+pub fn parse_base_pose(s: &str) -> Result<Rigid> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("--base-pose '{s}' is not x,y,z[,yaw_degrees]"))?;
+    if !(3..=4).contains(&v.len()) || v.iter().any(|x| !x.is_finite()) {
+        bail!("--base-pose '{s}' needs 3 or 4 finite numbers: x,y,z[,yaw_degrees]");
+    }
+    let yaw = v.get(3).copied().unwrap_or(0.0).to_radians();
+    Ok(Rigid::new(
+        DMat3::from_rotation_z(yaw),
+        DVec3::new(v[0], v[1], v[2]),
+    ))
+}
+
+/// Loads a run's model and report.
+pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
+    let mp = run.join("model.ssm");
+    let (model, _) =
+        load_model(&mp).with_context(|| format!("cannot load the model {}", mp.display()))?;
+    let rp = run.join("report.json");
+    let text =
+        std::fs::read_to_string(&rp).with_context(|| format!("cannot read {}", rp.display()))?;
+    let report: RunReport =
+        serde_json::from_str(&text).with_context(|| format!("{} is not a report", rp.display()))?;
+    for j in &report.joints {
+        if j.screw >= model.screws.len() {
+            bail!(
+                "{} names screw {} but the model has {}",
+                rp.display(),
+                j.screw,
+                model.screws.len()
+            );
+        }
+    }
+    Ok((model, report))
+}
+
+/// Renders `model` with screw values `values` (one per screw) from `cam`.
+pub fn render_at(model: &Model, values: &[f64], cam: &Camera) -> Result<Vec<f32>> {
+    let kinds = model.screws.kinds();
+    let mut angles = JointAngles::new(1, &kinds);
+    for (j, v) in values.iter().enumerate() {
+        angles.set_angle(0, j, *v);
+    }
+    let opts = ReplicateOptions {
+        active_gamma: 0.1,
+        min_alpha: 1.0 / 255.0,
+        sh_degree: model.sh_degree,
+    };
+    let (g, _, _) = replicate(&model.gaussians, &model.screws, &angles, 0, &opts);
+    let cfg = RasterConfig {
+        background: [1.0; 3],
+        ..RasterConfig::default()
+    };
+    Ok(CpuBackend
+        .forward(&g, cam, &cfg)
+        .map_err(|e| anyhow::anyhow!("rendering failed: {e}"))?
+        .images
+        .rgb)
+}
+
+/// Runs `plan`.
+pub fn plan(a: &PlanArgs) -> Result<()> {
+    let (model, report) = load_run(&a.run)?;
+    let Some(joint) = report.joints.get(a.joint) else {
+        bail!(
+            "joint {} does not exist: {} has {} recovered joint(s)",
+            a.joint,
+            a.run.join("report.json").display(),
+            report.joints.len()
+        );
+    };
+    if !a.from.is_finite() || !a.to.is_finite() {
+        bail!("--from and --to must be finite numbers");
+    }
+    let j = joint.screw;
+    let screw = model.screws.screw(j);
+    // The part's Gaussians, at the model's reference pose (all values 0).
+    let points: Vec<DVec3> = (0..model.gaussians.len())
+        .filter(|&i| model.dominant_part(i) == j + 1)
+        .map(|i| DVec3::from_array(model.gaussians.means[i].map(f64::from)))
+        .collect();
+    let base = parse_base_pose(&a.base_pose)?;
+    let robot = Panda::new(base);
+    let aff = affordance(&points, &screw, base.translation)
+        .with_context(|| format!("joint {}: no affordance point", a.joint))?;
+    let opts = TrajectoryOptions {
+        waypoints: a.waypoints.max(2),
+        approach_offset: a.approach,
+        ..TrajectoryOptions::default()
+    };
+    let traj =
+        trajectory::plan(&robot, &screw, aff.point, a.from, a.to, &opts).with_context(|| {
+            format!(
+                "joint {} cannot be moved by the robot at {}",
+                a.joint, a.base_pose
+            )
+        })?;
+    let json = serde_json::json!({
+        "joint": a.joint,
+        "type": joint.kind,
+        "from": a.from,
+        "to": a.to,
+        "affordance": aff.point.to_array(),
+        "base_pose": base.to_rows(),
+        "max_joint_step": traj.max_joint_step(),
+        "waypoints": traj.waypoints,
+    });
+    let bytes = serde_json::to_vec_pretty(&json)?;
+    write_atomic(&a.out, &bytes)?;
+
+    // The path over a render at the start value.
+    let rig = paper_rig(320, 240);
+    let Some(cam) = rig.get(a.camera) else {
+        bail!("--camera {} is not a rig camera (0-47)", a.camera);
+    };
+    let mut values = vec![0.0; model.screws.len()];
+    values[j] = a.from;
+    let rgb = render_at(&model, &values, cam)?;
+    let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
+    let mut canvas = Canvas::new(w, h, [255, 255, 255, 255]);
+    for (p, px) in rgb.chunks_exact(3).enumerate() {
+        let c = [
+            (px[0].clamp(0.0, 1.0) * 255.0).round() as u8,
+            (px[1].clamp(0.0, 1.0) * 255.0).round() as u8,
+            (px[2].clamp(0.0, 1.0) * 255.0).round() as u8,
+            255,
+        ];
+        canvas.blend((p as u32 % w) as i64, (p as u32 / w) as i64, c);
+    }
+    let pts: Vec<Option<(f64, f64)>> = traj
+        .waypoints
+        .iter()
+        .map(|wp| {
+            cam.project(DVec3::from_array(wp.tip))
+                .map(|(uv, _)| (uv.x, uv.y))
+        })
+        .collect();
+    let colour = match screw.kind {
+        ScrewKind::Revolute => [220, 30, 30, 255],
+        ScrewKind::Prismatic => [30, 60, 220, 255],
+    };
+    for pair in pts.windows(2) {
+        if let (Some(p), Some(q)) = (pair[0], pair[1]) {
+            canvas.line(p.0, p.1, q.0, q.1, 2, colour);
+        }
+    }
+    if let Some((x, y)) = cam.project(aff.point).map(|(uv, _)| (uv.x, uv.y)) {
+        canvas.fill_rect(x as i64 - 3, y as i64 - 3, 7, 7, [20, 160, 40, 255]);
+    }
+    canvas.text(
+        4,
+        4,
+        &format!("joint {} {} -> {}", a.joint, a.from, a.to),
+        1,
+        [0, 0, 0, 255],
+    );
+    let png_path = a.out.with_extension("png");
+    let mut png = Vec::new();
+    canvas
+        .image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .context("cannot encode the picture")?;
+    write_atomic(&png_path, &png)?;
+    println!(
+        "planned {} waypoints for joint {} ({}) from {} to {}; largest robot joint step {:.3} rad",
+        traj.waypoints.len(),
+        a.joint,
+        joint.kind,
+        a.from,
+        a.to,
+        traj.max_joint_step()
+    );
+    println!(
+        "affordance point [{:.4} {:.4} {:.4}]; wrote {} and {}",
+        aff.point.x,
+        aff.point.y,
+        aff.point.z,
+        a.out.display(),
+        png_path.display()
+    );
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temporary sibling and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
+}
