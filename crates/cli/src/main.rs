@@ -11,6 +11,7 @@ use screwsplat_synth::{
 use screwsplat_train::{FitOptions, RunReport, TrainConfig};
 use std::path::{Path, PathBuf};
 
+mod estimate;
 mod plan;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
@@ -54,6 +55,8 @@ enum Command {
     Fit(FitArgs),
     /// Plan a Franka Panda trajectory that moves one recovered joint.
     Plan(plan::PlanArgs),
+    /// Estimate the joint values of the object seen in new images.
+    Estimate(estimate::EstimateArgs),
 }
 
 #[derive(clap::Args)]
@@ -166,6 +169,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Plan(a) => plan::plan(&a),
+        Command::Estimate(a) => estimate::estimate(&a),
         Command::Objects => {
             for n in builtin::BUILTIN_NAMES {
                 println!("{n:12} {}", builtin::describe(n).unwrap_or(""));

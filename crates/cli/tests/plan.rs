@@ -158,3 +158,95 @@ fn plan_follows_the_screw_and_refuses_bad_requests() {
     ]);
     assert!(!ok && err.contains("--base-pose"), "{err}");
 }
+
+/// Renders the hand-built model with its lid at `value` from a few rig
+/// cameras and writes them as a one-configuration dataset.
+fn write_views(run: &Path, value: f64, out: &Path) {
+    use screwsplat_data::{Configuration, Dataset, Format, Frame, WriteMeta, write_dataset};
+    use screwsplat_model::{ReplicateOptions, load_model, replicate};
+    use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+    let (m, _) = load_model(&run.join("model.ssm")).unwrap();
+    let mut angles = JointAngles::new(1, &m.screws.kinds());
+    angles.set_angle(0, 0, value);
+    let opts = ReplicateOptions {
+        active_gamma: 0.1,
+        min_alpha: 1.0 / 255.0,
+        sh_degree: 0,
+    };
+    let (g, _, _) = replicate(&m.gaussians, &m.screws, &angles, 0, &opts);
+    let cfg = RasterConfig {
+        background: [1.0; 3],
+        ..RasterConfig::default()
+    };
+    let rig = screwsplat_math::paper_rig(64, 48);
+    let frames = (0..8)
+        .map(|v| {
+            let cam = rig[v * 6];
+            let rgb = CpuBackend.forward(&g, &cam, &cfg).unwrap().images.rgb;
+            let img = image::RgbaImage::from_fn(64, 48, |x, y| {
+                let i = ((y * 64 + x) * 3) as usize;
+                let c = |k: usize| (rgb[i + k].clamp(0.0, 1.0) * 255.0).round() as u8;
+                image::Rgba([c(0), c(1), c(2), 255])
+            });
+            Frame {
+                name: format!("view_{v:02}"),
+                camera: cam,
+                image: img,
+                mask: None,
+                depth: None,
+                segmentation: None,
+            }
+        })
+        .collect();
+    let ds = Dataset {
+        source: out.to_path_buf(),
+        format: Format::Memory,
+        configurations: vec![Configuration {
+            name: "0".into(),
+            values: None,
+            frames,
+        }],
+        eval: Vec::new(),
+        ground_truth: None,
+    };
+    let meta = WriteMeta {
+        object: "hand-built".into(),
+        placement: serde_json::json!({}),
+        extra: serde_json::json!({}),
+        overwrite: true,
+    };
+    write_dataset(&ds, out, &meta).unwrap();
+}
+
+#[test]
+fn estimate_recovers_the_value_of_new_views() {
+    let dir = tempfile::tempdir().unwrap();
+    write_run(dir.path());
+    let views = dir.path().join("views");
+    write_views(dir.path(), 0.5, &views);
+    let out = dir.path().join("estimate.json");
+    let (ok, stdout, err) = screwsplat(&[
+        "estimate",
+        dir.path().to_str().unwrap(),
+        "--images",
+        views.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "estimate failed: {err}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let got = v["angles"][0].as_f64().unwrap();
+    assert!(
+        (got - 0.5).abs() < 2f64.to_radians(),
+        "estimated {got} rad, true 0.5 rad\n{stdout}"
+    );
+    let (ok, _, err) = screwsplat(&[
+        "estimate",
+        dir.path().to_str().unwrap(),
+        "--images",
+        views.to_str().unwrap(),
+        "--config",
+        "4",
+    ]);
+    assert!(!ok && err.contains("--config 4 does not exist"), "{err}");
+}

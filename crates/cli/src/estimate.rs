@@ -1,0 +1,274 @@
+//! `screwsplat estimate`: the joint values of an object seen in new images,
+//! found by Bayesian optimisation of the rendering loss within the
+//! recovered limits, then refined by gradient descent through the renderer.
+
+use crate::plan::{load_run, write_atomic};
+use anyhow::{Context, Result, bail};
+use screwsplat_data::read_dataset;
+use screwsplat_manip::{BoOptions, minimize};
+use screwsplat_math::Camera;
+use screwsplat_model::{JointAngles, Model, ReplicateOptions, backward, replicate};
+use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `estimate`.
+#[derive(clap::Args)]
+pub struct EstimateArgs {
+    /// Run folder of a fit (model.ssm and report.json).
+    pub run: PathBuf,
+    /// Images with cameras of the object in the unknown configuration: any
+    /// layout `info` reads (for example one `eval/` folder).
+    #[arg(long)]
+    pub images: PathBuf,
+    /// Which configuration of `--images` to use when it holds several.
+    #[arg(long, default_value_t = 0)]
+    pub config: usize,
+    /// Views used (evenly chosen among the configuration's).
+    #[arg(long, default_value_t = 12)]
+    pub views: usize,
+    /// Objective evaluations of the Bayesian optimisation.
+    #[arg(long, default_value_t = 50)]
+    pub calls: usize,
+    /// Of which random at the start.
+    #[arg(long, default_value_t = 10)]
+    pub initial: usize,
+    /// Gradient steps of the local refinement (0: none).
+    #[arg(long, default_value_t = 60)]
+    pub refine_steps: usize,
+    /// Seed of the optimisation.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output JSON file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Views with their targets composited over white.
+struct Views {
+    cams: Vec<Camera>,
+    targets: Vec<Vec<f32>>,
+}
+
+/// Model at one set of screw values, with its loss and gradient.
+struct Objective<'a> {
+    model: &'a Model,
+    views: &'a Views,
+    raster: RasterConfig,
+    ropts: ReplicateOptions,
+}
+
+impl Objective<'_> {
+    fn angles(&self, values: &[f64]) -> JointAngles {
+        let mut a = JointAngles::new(1, &self.model.screws.kinds());
+        for (j, v) in values.iter().enumerate() {
+            a.set_angle(0, j, *v);
+        }
+        a
+    }
+
+    /// Mean image loss over the views and, when asked, its gradient with
+    /// respect to the raw (bounded) angle parameters.
+    fn eval(&self, angles: &JointAngles, grad: bool) -> Result<(f64, Vec<f64>)> {
+        let m = self.model;
+        let (gs, map, cache) = replicate(&m.gaussians, &m.screws, angles, 0, &self.ropts);
+        let mut total = 0.0;
+        let mut g = vec![0.0; m.screws.len()];
+        for (cam, target) in self.views.cams.iter().zip(&self.views.targets) {
+            let (w, h) = (
+                cam.intrinsics.width as usize,
+                cam.intrinsics.height as usize,
+            );
+            let fwd = CpuBackend
+                .forward(&gs, cam, &self.raster)
+                .map_err(|e| anyhow::anyhow!("rendering failed: {e}"))?;
+            let (loss, dimg) = loss_and_grad(&fwd.images.rgb, target, w, h, 0.2)
+                .map_err(|e| anyhow::anyhow!("loss failed: {e}"))?;
+            total += loss as f64;
+            if grad {
+                let gr = CpuBackend
+                    .backward(
+                        &gs,
+                        cam,
+                        &self.raster,
+                        &fwd,
+                        &ImageGrads {
+                            rgb: &dimg,
+                            alpha: None,
+                            depth: None,
+                        },
+                    )
+                    .map_err(|e| anyhow::anyhow!("backward failed: {e}"))?;
+                let mg = backward(&m.gaussians, &m.screws, angles, 0, &map, &cache, &gr);
+                for (gj, d) in g.iter_mut().zip(&mg.angles_raw) {
+                    *gj += *d as f64;
+                }
+            }
+        }
+        let n = self.views.cams.len().max(1) as f64;
+        Ok((total / n, g.into_iter().map(|v| v / n).collect()))
+    }
+}
+
+/// Runs `estimate`.
+pub fn estimate(a: &EstimateArgs) -> Result<()> {
+    let started = Instant::now();
+    let (model, report) = load_run(&a.run)?;
+    let ds = read_dataset(&a.images)?;
+    let Some(conf) = ds.configurations.get(a.config) else {
+        bail!(
+            "--config {} does not exist: {} holds {} configuration(s)",
+            a.config,
+            a.images.display(),
+            ds.configurations.len()
+        );
+    };
+    if conf.frames.is_empty() {
+        bail!(
+            "configuration {} of {} has no images",
+            conf.name,
+            a.images.display()
+        );
+    }
+    if report.joints.is_empty() {
+        bail!("the model has no recovered joint: nothing to estimate");
+    }
+    let n = conf.frames.len();
+    let take = a.views.clamp(1, n);
+    let mut views = Views {
+        cams: Vec::new(),
+        targets: Vec::new(),
+    };
+    for t in 0..take {
+        let f = &conf.frames[t * n / take];
+        views.cams.push(f.camera);
+        views.targets.push(
+            f.image
+                .pixels()
+                .flat_map(|p| {
+                    let al = p.0[3] as f32 / 255.0;
+                    (0..3).map(move |c| p.0[c] as f32 / 255.0 * al + (1.0 - al))
+                })
+                .collect(),
+        );
+    }
+    let obj = Objective {
+        model: &model,
+        views: &views,
+        raster: RasterConfig {
+            background: [1.0; 3],
+            ..RasterConfig::default()
+        },
+        ropts: ReplicateOptions {
+            active_gamma: 0.1,
+            min_alpha: 1.0 / 255.0,
+            sh_degree: model.sh_degree,
+        },
+    };
+    // Search each recovered joint within its limits, widened by a tenth of
+    // the range so that a state just beyond the seen ones can be found.
+    let bounds: Vec<(f64, f64)> = report
+        .joints
+        .iter()
+        .map(|j| {
+            let pad = 0.1 * (j.limits[1] - j.limits[0]).max(1e-3);
+            (j.limits[0] - pad, j.limits[1] + pad)
+        })
+        .collect();
+    let ns = model.screws.len();
+    let to_values = |x: &[f64]| {
+        let mut v = vec![0.0; ns];
+        for (j, xj) in report.joints.iter().zip(x) {
+            v[j.screw] = *xj;
+        }
+        v
+    };
+    let mut failure: Option<anyhow::Error> = None;
+    let bo = minimize(
+        |x| match obj.eval(&obj.angles(&to_values(x)), false) {
+            Ok((l, _)) => l,
+            Err(e) => {
+                failure.get_or_insert(e);
+                f64::NAN
+            }
+        },
+        &bounds,
+        &BoOptions {
+            n_calls: a.calls.max(1),
+            n_initial_points: a.initial.clamp(1, a.calls.max(1)),
+            seed: a.seed,
+            ..BoOptions::default()
+        },
+    );
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let bo = bo.context("the Bayesian optimisation failed")?;
+    let bo_values = to_values(&bo.best_x);
+
+    // Local refinement: Adam on the raw angle parameters, keeping the best.
+    let mut angles = obj.angles(&bo_values);
+    let mut best = (bo.best_value, angles.clone());
+    let (mut m1, mut m2) = (vec![0.0f64; ns], vec![0.0f64; ns]);
+    let (lr, b1, b2) = (0.01f64, 0.9f64, 0.999f64);
+    for step in 1..=a.refine_steps {
+        let (loss, g) = obj.eval(&angles, true)?;
+        if loss < best.0 {
+            best = (loss, angles.clone());
+        }
+        for (j, &gj) in g.iter().enumerate() {
+            m1[j] = b1 * m1[j] + (1.0 - b1) * gj;
+            m2[j] = b2 * m2[j] + (1.0 - b2) * gj * gj;
+            let mh = m1[j] / (1.0 - b1.powi(step as i32));
+            let vh = m2[j] / (1.0 - b2.powi(step as i32));
+            angles.raw[j] -= (lr * mh / (vh.sqrt() + 1e-15)) as f32;
+        }
+    }
+    if a.refine_steps > 0 {
+        let (loss, _) = obj.eval(&angles, false)?;
+        if loss < best.0 {
+            best = (loss, angles.clone());
+        }
+    }
+    let values: Vec<f64> = report
+        .joints
+        .iter()
+        .map(|j| best.1.angle(0, j.screw))
+        .collect();
+    let seconds = started.elapsed().as_secs_f64();
+    for (i, (j, v)) in report.joints.iter().zip(&values).enumerate() {
+        if j.kind == "revolute" {
+            println!(
+                "joint {i} ({}): {:.4} rad ({:.2} deg)",
+                j.kind,
+                v,
+                v.to_degrees()
+            );
+        } else {
+            println!("joint {i} ({}): {:.4}", j.kind, v);
+        }
+    }
+    println!(
+        "loss {:.5} (after the Bayesian optimisation {:.5}), {} views, {:.1} s",
+        best.0,
+        bo.best_value,
+        views.cams.len(),
+        seconds
+    );
+    if let Some(out) = &a.out {
+        let json = serde_json::json!({
+            "angles": values,
+            "types": report.joints.iter().map(|j| j.kind.clone()).collect::<Vec<_>>(),
+            "loss": best.0,
+            "bo_loss": bo.best_value,
+            "bo_angles": report.joints.iter().map(|j| bo_values[j.screw]).collect::<Vec<_>>(),
+            "evaluations": bo.history.len(),
+            "refine_steps": a.refine_steps,
+            "views": views.cams.len(),
+            "seconds": seconds,
+        });
+        write_atomic(out, &serde_json::to_vec_pretty(&json)?)?;
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
