@@ -12,6 +12,7 @@ use screwsplat_train::{FitOptions, RunReport, TrainConfig};
 use std::path::{Path, PathBuf};
 
 mod estimate;
+mod evaluate;
 mod plan;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
@@ -57,6 +58,12 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Estimate the joint values of the object seen in new images.
     Estimate(estimate::EstimateArgs),
+    /// Render a fitted model: RGB, depth and part segmentation.
+    Render(evaluate::RenderArgs),
+    /// Measure a fitted model against ground truth (metrics.json).
+    Eval(evaluate::EvalArgs),
+    /// Synthesise, fit and evaluate a suite of objects into one table.
+    Bench(evaluate::BenchArgs),
 }
 
 #[derive(clap::Args)]
@@ -170,6 +177,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Plan(a) => plan::plan(&a),
         Command::Estimate(a) => estimate::estimate(&a),
+        Command::Render(a) => evaluate::render(&a),
+        Command::Eval(a) => evaluate::eval(&a),
+        Command::Bench(a) => evaluate::bench(&a, cli.quiet),
         Command::Objects => {
             for n in builtin::BUILTIN_NAMES {
                 println!("{n:12} {}", builtin::describe(n).unwrap_or(""));

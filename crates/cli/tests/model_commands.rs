@@ -1,5 +1,6 @@
-//! `screwsplat plan` on a hand-built model: the trajectory follows the
-//! screw, and bad requests are refused with a message.
+//! `plan`, `estimate` and `render` on a hand-built model: the trajectory
+//! follows the screw, the estimate finds the rendered state, the images are
+//! written, and bad requests are refused with a message.
 
 use screwsplat_math::Screw;
 use screwsplat_math::glam::DVec3;
@@ -249,4 +250,34 @@ fn estimate_recovers_the_value_of_new_views() {
         "4",
     ]);
     assert!(!ok && err.contains("--config 4 does not exist"), "{err}");
+}
+
+#[test]
+fn render_writes_every_image_and_checks_the_angles() {
+    let dir = tempfile::tempdir().unwrap();
+    write_run(dir.path());
+    let run = dir.path().to_str().unwrap();
+    let out = dir.path().join("render");
+    let out_s = out.to_str().unwrap();
+    let (ok, _, err) = screwsplat(&[
+        "render", run, "--angles", "0.3", "--width", "64", "--height", "48", "--out", out_s,
+    ]);
+    assert!(ok, "render failed: {err}");
+    let rgb = image::open(out.join("render.png")).unwrap();
+    assert_eq!((rgb.width(), rgb.height()), (64, 48));
+    let depth = std::fs::read(out.join("render_depth.f32")).unwrap();
+    assert_eq!(depth.len(), 64 * 48 * 4);
+    let z: Vec<f32> = depth
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    // The rig looks from about 1 m: the surface is there, the rest is 0.
+    assert!(z.iter().any(|&d| d > 0.7 && d < 1.3));
+    assert!(z.contains(&0.0));
+    assert!(out.join("render_depth.png").is_file());
+    assert!(out.join("render_parts.png").is_file());
+    let (ok, _, err) = screwsplat(&["render", run, "--angles", "1,2", "--out", out_s]);
+    assert!(!ok && err.contains("--angles has 2 value(s)"), "{err}");
+    let (ok, _, err) = screwsplat(&["render", run, "--camera", "60", "--out", out_s]);
+    assert!(!ok && err.contains("not a rig camera"), "{err}");
 }

@@ -1,0 +1,449 @@
+//! `render`, `eval` and `bench`: looking at and measuring fitted models.
+
+use crate::plan::write_atomic;
+use anyhow::{Context, Result, bail};
+use screwsplat_data::read_dataset;
+use screwsplat_eval::{
+    MeshOptions, Metrics, MetricsOptions, Pose, Selection, evaluate, read_report, render_view,
+    table_header, table_row, write_metrics,
+};
+use screwsplat_math::glam::DVec3;
+use screwsplat_math::{Camera, paper_rig};
+use screwsplat_model::{Model, load_model};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `render`.
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Run folder of a fit.
+    pub run: PathBuf,
+    /// Render at the model's angles of this training configuration.
+    #[arg(long, conflicts_with = "angles")]
+    pub config: Option<usize>,
+    /// Render at these joint values, one per joint of report.json
+    /// (comma separated, radians or scene units).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub angles: Option<Vec<f64>>,
+    /// Rig camera (0-47).
+    #[arg(long, default_value_t = 3, conflicts_with = "look_from")]
+    pub camera: usize,
+    /// A camera at this point looking at the origin (z up), instead of a rig camera.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub look_from: Option<Vec<f64>>,
+    /// Image width (rig intrinsics scale with it).
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Output folder: `render.png`, `render_depth.png` (16-bit mm),
+    /// `render_depth.f32` (raw little-endian camera z), `render_parts.png`.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Joint values for every screw from values given per report joint.
+fn screw_values(model: &Model, run: &Path, per_joint: &[f64]) -> Result<Vec<f64>> {
+    let facts = read_report(&run.join("report.json"))?;
+    if per_joint.len() != facts.joints.len() {
+        bail!(
+            "--angles has {} value(s) but the model has {} recovered joint(s)",
+            per_joint.len(),
+            facts.joints.len()
+        );
+    }
+    if let Some(v) = per_joint.iter().find(|v| !v.is_finite()) {
+        bail!("--angles holds {v}, which is not a finite number");
+    }
+    let mut values = vec![0.0; model.screws.len()];
+    for (j, v) in facts.joints.iter().zip(per_joint) {
+        if j.screw >= values.len() {
+            bail!(
+                "report.json names screw {} the model does not have",
+                j.screw
+            );
+        }
+        values[j.screw] = *v;
+    }
+    Ok(values)
+}
+
+fn load(run: &Path) -> Result<Model> {
+    let p = run.join("model.ssm");
+    Ok(load_model(&p)
+        .with_context(|| format!("cannot load the model {}", p.display()))?
+        .0)
+}
+
+/// Runs `render`.
+pub fn render(a: &RenderArgs) -> Result<()> {
+    let model = load(&a.run)?;
+    let cam: Camera = match &a.look_from {
+        Some(p) => {
+            if p.len() != 3 || p.iter().any(|v| !v.is_finite()) {
+                bail!("--look-from needs three finite numbers x,y,z");
+            }
+            let eye = DVec3::new(p[0], p[1], p[2]);
+            if eye.length() < 1e-6 {
+                bail!("--look-from must not be the origin, which the camera looks at");
+            }
+            let up = if eye.normalize().z.abs() > 0.999 {
+                DVec3::Y
+            } else {
+                DVec3::Z
+            };
+            Camera::look_at(
+                paper_rig(a.width, a.height)[0].intrinsics,
+                eye,
+                DVec3::ZERO,
+                up,
+            )
+        }
+        None => *paper_rig(a.width, a.height)
+            .get(a.camera)
+            .with_context(|| format!("--camera {} is not a rig camera (0-47)", a.camera))?,
+    };
+    let values;
+    let pose = match (&a.angles, a.config) {
+        (Some(v), _) => {
+            values = screw_values(&model, &a.run, v)?;
+            Pose::Values(&values)
+        }
+        (None, Some(k)) => Pose::Config(k),
+        (None, None) => Pose::Config(0),
+    };
+    let view = render_view(&model, pose, Selection::Whole, &cam, [1.0; 3])?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let files = view.write_files(&a.out, "render")?;
+    println!("wrote {files:?}");
+    Ok(())
+}
+
+/// Arguments of `eval`.
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Run folder of a fit.
+    pub run: PathBuf,
+    /// Ground-truth dataset (the one fitted, with its ground truth).
+    #[arg(long)]
+    pub gt: PathBuf,
+    /// Output file (default RUN/metrics.json); a Markdown row goes beside it.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Skip meshes and Chamfer distances (the slow part).
+    #[arg(long)]
+    pub no_geometry: bool,
+    /// Skip PSNR/SSIM at the unseen configurations.
+    #[arg(long)]
+    pub no_appearance: bool,
+    /// Depth resolution for meshing (the protocol's 640x480 by default).
+    #[arg(long, default_value_t = 640)]
+    pub mesh_width: u32,
+    /// Depth height for meshing.
+    #[arg(long, default_value_t = 480)]
+    pub mesh_height: u32,
+}
+
+/// Evaluates one run and writes `metrics.json` and `metrics.md`.
+pub fn eval_run(run: &Path, gt: &Path, out: &Path, opts: &MetricsOptions) -> Result<Metrics> {
+    let model = load(run)?;
+    let facts = read_report(&run.join("report.json"))?;
+    let ds = read_dataset(gt)?;
+    let m = evaluate(&model, &facts.joints, &ds, Some(&facts), opts)?;
+    write_metrics(out, &m)?;
+    let name = run
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into());
+    let md = format!("{}\n{}\n", table_header(), table_row(&name, &m));
+    write_atomic(&out.with_extension("md"), md.as_bytes())?;
+    Ok(m)
+}
+
+fn metrics_options(no_geometry: bool, no_appearance: bool, w: u32, h: u32) -> MetricsOptions {
+    MetricsOptions {
+        mesh: MeshOptions {
+            width: w,
+            height: h,
+        },
+        geometry: !no_geometry,
+        appearance: !no_appearance,
+        ..MetricsOptions::default()
+    }
+}
+
+/// Runs `eval`.
+pub fn eval(a: &EvalArgs) -> Result<()> {
+    let out = a.out.clone().unwrap_or_else(|| a.run.join("metrics.json"));
+    let opts = metrics_options(a.no_geometry, a.no_appearance, a.mesh_width, a.mesh_height);
+    let m = eval_run(&a.run, &a.gt, &out, &opts)?;
+    let name = a
+        .run
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    println!("{}\n{}", table_header(), table_row(&name, &m));
+    for n in &m.notes {
+        println!("note: {n}");
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// Arguments of `bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// `builtin` (every built-in object), `partnet` (every object under
+    /// --partnet-dir), or dataset / object paths.
+    #[arg(long, num_args = 1.., required = true)]
+    pub suite: Vec<String>,
+    /// Folder for datasets, runs and the tables (`table.md`, `table.json`).
+    #[arg(long, default_value = "bench")]
+    pub out: PathBuf,
+    /// Where the PartNet-Mobility objects are.
+    #[arg(long, default_value = "../shared/partnet-mobility")]
+    pub partnet_dir: PathBuf,
+    /// Image width of synthesised datasets.
+    #[arg(long, default_value_t = 160)]
+    pub width: u32,
+    /// Image height of synthesised datasets.
+    #[arg(long, default_value_t = 120)]
+    pub height: u32,
+    /// Objects fitted at the same time (threads are shared among them).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Skip meshes and Chamfer distances.
+    #[arg(long)]
+    pub no_geometry: bool,
+    /// Depth resolution for meshing.
+    #[arg(long, default_value_t = 640)]
+    pub mesh_width: u32,
+    /// Depth height for meshing.
+    #[arg(long, default_value_t = 480)]
+    pub mesh_height: u32,
+    #[command(flatten)]
+    pub train: screwsplat_train::TrainConfig,
+}
+
+/// One object of a suite: a name and where its dataset comes from.
+struct Item {
+    name: String,
+    /// A dataset folder to read, or an object to synthesise.
+    source: Source,
+}
+
+enum Source {
+    Dataset(PathBuf),
+    Object(String),
+}
+
+fn items(a: &BenchArgs) -> Result<Vec<Item>> {
+    let mut out = Vec::new();
+    for s in &a.suite {
+        match s.as_str() {
+            "builtin" => {
+                for n in screwsplat_scene::builtin::BUILTIN_NAMES {
+                    out.push(Item {
+                        name: n.to_string(),
+                        source: Source::Object(n.to_string()),
+                    });
+                }
+            }
+            "partnet" => {
+                let dir = &a.partnet_dir;
+                let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+                    .with_context(|| format!("cannot list {}", dir.display()))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.join("mobility.urdf").is_file())
+                    .collect();
+                found.sort();
+                if found.is_empty() {
+                    bail!("{} holds no folder with a mobility.urdf", dir.display());
+                }
+                for p in found {
+                    out.push(Item {
+                        name: p.file_name().unwrap().to_string_lossy().into_owned(),
+                        source: Source::Object(p.join("mobility.urdf").display().to_string()),
+                    });
+                }
+            }
+            other => {
+                let p = PathBuf::from(other);
+                let name = p
+                    .file_stem()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| other.to_string());
+                if p.is_dir() && !p.join("mobility.urdf").is_file() {
+                    out.push(Item {
+                        name,
+                        source: Source::Dataset(p),
+                    });
+                } else if p.exists() {
+                    let name = if p.is_dir() {
+                        name
+                    } else {
+                        p.parent()
+                            .and_then(|d| d.file_name())
+                            .map(|n| n.to_string_lossy().into_owned())
+                            .unwrap_or(name)
+                    };
+                    out.push(Item {
+                        name,
+                        source: Source::Object(other.to_string()),
+                    });
+                } else {
+                    bail!(
+                        "{other} is neither a suite name (builtin, partnet) nor an existing path"
+                    );
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `bench`: synthesise (if needed), fit (unless finished), evaluate,
+/// and rewrite the tables after every object, so an interrupted suite
+/// keeps its finished rows and resumes where it stopped.
+pub fn bench(a: &BenchArgs, quiet: bool) -> Result<()> {
+    let list = items(a)?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let opts = metrics_options(a.no_geometry, false, a.mesh_width, a.mesh_height);
+    let jobs = a.jobs.clamp(1, list.len().max(1));
+    let threads = rayon::current_num_threads();
+    let per_job = (threads / jobs).max(1);
+    let results: std::sync::Mutex<Vec<Option<(String, Metrics)>>> =
+        std::sync::Mutex::new(vec![None; list.len()]);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let errors: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let write_tables = || -> Result<()> {
+        let r = results.lock().expect("no panics while holding the lock");
+        let mut md = format!("{}\n", table_header());
+        let mut rows = Vec::new();
+        for (name, m) in r.iter().flatten() {
+            md.push_str(&table_row(name, m));
+            md.push('\n');
+            rows.push(serde_json::json!({"object": name, "metrics": m}));
+        }
+        write_atomic(&a.out.join("table.md"), md.as_bytes())?;
+        let json = serde_json::json!({
+            "preset": a.train.preset,
+            "iterations": a.train.resolved().iterations,
+            "width": a.width,
+            "height": a.height,
+            "rows": rows,
+        });
+        write_atomic(
+            &a.out.join("table.json"),
+            &serde_json::to_vec_pretty(&json)?,
+        )
+    };
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| {
+                let pool = match rayon::ThreadPoolBuilder::new().num_threads(per_job).build() {
+                    Ok(p) => p,
+                    Err(e) => {
+                        errors.lock().unwrap().push(format!("thread pool: {e}"));
+                        return;
+                    }
+                };
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(item) = list.get(i) else { break };
+                    let res = pool.install(|| bench_one(a, item, i, list.len(), &opts, quiet));
+                    match res {
+                        Ok(m) => {
+                            results.lock().unwrap()[i] = Some((item.name.clone(), m));
+                            if let Err(e) = write_tables() {
+                                errors.lock().unwrap().push(format!("tables: {e:#}"));
+                            }
+                        }
+                        Err(e) => {
+                            eprintln!("[{}/{}] {}: FAILED: {e:#}", i + 1, list.len(), item.name);
+                            errors.lock().unwrap().push(format!("{}: {e:#}", item.name));
+                        }
+                    }
+                }
+            });
+        }
+    });
+    write_tables()?;
+    let table = std::fs::read_to_string(a.out.join("table.md"))?;
+    println!("{table}");
+    println!("wrote {}", a.out.join("table.md").display());
+    let errors = errors.into_inner().unwrap();
+    if !errors.is_empty() {
+        bail!(
+            "{} object(s) failed:\n  {}",
+            errors.len(),
+            errors.join("\n  ")
+        );
+    }
+    Ok(())
+}
+
+fn bench_one(
+    a: &BenchArgs,
+    item: &Item,
+    i: usize,
+    n: usize,
+    opts: &MetricsOptions,
+    quiet: bool,
+) -> Result<Metrics> {
+    let tag = format!("[{}/{}] {}", i + 1, n, item.name);
+    let data = match &item.source {
+        Source::Dataset(p) => p.clone(),
+        Source::Object(obj) => {
+            let parent = a.out.join("data");
+            std::fs::create_dir_all(&parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
+            let dir = parent.join(&item.name);
+            if !dir.join("articulation.json").is_file() {
+                eprintln!("{tag}: synthesising {}x{}", a.width, a.height);
+                let args = crate::SynthArgs {
+                    object: obj.clone(),
+                    out: dir.clone(),
+                    width: a.width,
+                    height: a.height,
+                    configs: 5,
+                    mode: crate::Mode::Auto,
+                    seed: 0,
+                    views: None,
+                    supersample: 3,
+                    samples: 2048,
+                    scale: None,
+                    extent: 0.4,
+                    no_center: false,
+                    force: true,
+                };
+                crate::synth(&args, true)?;
+            }
+            dir
+        }
+    };
+    let run = a.out.join("runs").join(&item.name);
+    let ds = read_dataset(&data)?;
+    if !run.join("report.json").is_file() || !run.join("model.ssm").is_file() {
+        let resume = run.join("checkpoint.ssm").is_file() && run.join("config.json").is_file();
+        eprintln!("{tag}: fitting{}", if resume { " (resuming)" } else { "" });
+        let rep = crate::fit_dataset(
+            &ds,
+            &data,
+            &run,
+            a.train.clone(),
+            resume,
+            !resume,
+            quiet || a.jobs > 1,
+        )?;
+        eprintln!(
+            "{tag}: {} joint(s) in {:.0} s",
+            rep.joints.len(),
+            rep.seconds
+        );
+    }
+    eprintln!("{tag}: evaluating");
+    eval_run(&run, &data, &run.join("metrics.json"), opts)
+}
