@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 mod estimate;
 mod evaluate;
+mod goal;
 mod plan;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
@@ -64,6 +65,8 @@ enum Command {
     Eval(evaluate::EvalArgs),
     /// Synthesise, fit and evaluate a suite of objects into one table.
     Bench(evaluate::BenchArgs),
+    /// Pick target joint values from a text prompt with CLIP.
+    Goal(goal::GoalArgs),
 }
 
 #[derive(clap::Args)]
@@ -180,6 +183,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => evaluate::render(&a),
         Command::Eval(a) => evaluate::eval(&a),
         Command::Bench(a) => evaluate::bench(&a, cli.quiet),
+        Command::Goal(a) => goal::goal(&a),
         Command::Objects => {
             for n in builtin::BUILTIN_NAMES {
                 println!("{n:12} {}", builtin::describe(n).unwrap_or(""));

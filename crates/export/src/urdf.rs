@@ -1,0 +1,725 @@
+//! A URDF robot description of a fitted model and its recovered joints,
+//! for simulators, planners and robot software.
+//!
+//! # What is written
+//! Into a folder: `<name>.urdf` and `meshes/<link>.obj`.
+//!
+//! - One link `base_link` for the static base (part 0), and one link
+//!   `part_<p>` per recovered joint for the part it moves (`p = screw + 1`),
+//!   each the child of a joint `joint_<screw>` whose parent is the base:
+//!   the screws of a ScrewSplat model all live in the base's frame, so the
+//!   tree is flat.
+//! - Joint type from the recovered kind; `axis` the recovered unit axis;
+//!   the joint `origin` (`rpy` 0, so link axes stay parallel to the
+//!   model's) is the recovered origin: for a revolute joint a point on the
+//!   axis, so the child link's frame sits on the hinge line; for a
+//!   prismatic joint the recovered reference point (the object centre).
+//! - `limit` lower and upper are the smallest and largest recovered joint
+//!   value over the training configurations (radians or scene units).
+//!   Effort and velocity cannot be seen in images: they are placeholders
+//!   ([`UrdfOptions`]), stated in a comment.
+//! - Each link's visual and collision geometry is its part's mesh (OBJ),
+//!   expressed in the link's frame: the mesh of the model at all joint
+//!   values 0 (the URDF's zero configuration) minus the joint origin. Part
+//!   meshes of screws without a recovered joint stay fixed to the base as
+//!   extra geometry of `base_link` (with a note). No inertial elements are
+//!   written: masses cannot be seen in images.
+//! - An XML comment states the units and size of the object: lengths are
+//!   the fit's scene units (those of the dataset's cameras; metres for
+//!   datasets made by `synth`), with the bounding box of the meshes.
+//!
+//! Moving joint `j` of the URDF by `t` moves its link's geometry exactly as
+//! the model's screw exponential `exp([S_j] t)` moves the part (a test
+//! checks this through a URDF parser). A model without recovered joints
+//! gives a single-link URDF, and [`UrdfExport::notes`] says so.
+
+use crate::error::{ExportError, Result, create_dir};
+use glam::DVec3;
+use screwsplat_data::JointType;
+use screwsplat_eval::pose::ACTIVE_GAMMA;
+use screwsplat_eval::{
+    EvalError, MeshOptions, RecoveredJoint, Selection, mesh_model, write_atomic,
+};
+use screwsplat_geometry::Mesh;
+use screwsplat_math::ScrewKind;
+use screwsplat_model::Model;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The mesh of one part, in the model's frame with every joint at 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartMeshInput {
+    /// The part (0 = base, `j + 1` = moved by screw `j`).
+    pub part: usize,
+    /// Its surface.
+    pub mesh: Mesh,
+}
+
+/// The part meshes [`write_urdf`] needs, made by the evaluation's depth
+/// fusion ([`mesh_model`], 48 rig renders per part at `opts`' size) at
+/// every joint value 0: the base and each part of a screw rendered in
+/// training (confidence above [`ACTIVE_GAMMA`]). Parts with no visible
+/// Gaussian are left out.
+pub fn part_meshes(model: &Model, opts: &MeshOptions) -> Result<Vec<PartMeshInput>> {
+    screwsplat_eval::pose::check_model(model)?;
+    let zero = vec![0.0; model.screws.len()];
+    let mut out = Vec::new();
+    for part in 0..model.gaussians.n_parts {
+        if part > 0 && model.screws.gamma(part - 1) <= ACTIVE_GAMMA {
+            continue;
+        }
+        match mesh_model(model, &zero, Selection::Part(part), opts) {
+            Ok(m) => out.push(PartMeshInput { part, mesh: m.mesh }),
+            Err(EvalError::NothingToMesh { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
+    Ok(out)
+}
+
+/// Names and placeholders of the URDF.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UrdfOptions {
+    /// The robot's name (also the file's: `<name>.urdf`).
+    pub name: String,
+    /// Joint effort limit written (not observable; a placeholder).
+    pub effort: f64,
+    /// Joint velocity limit written (not observable; a placeholder).
+    pub velocity: f64,
+}
+
+impl Default for UrdfOptions {
+    /// Name `object`, effort 10, velocity 1.
+    fn default() -> Self {
+        Self {
+            name: "object".into(),
+            effort: 10.0,
+            velocity: 1.0,
+        }
+    }
+}
+
+/// What [`write_urdf`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UrdfExport {
+    /// The URDF file.
+    pub urdf: PathBuf,
+    /// The mesh files, in the order the links list them.
+    pub meshes: Vec<PathBuf>,
+    /// Links written (the base and one per joint).
+    pub links: usize,
+    /// Joints written.
+    pub joints: usize,
+    /// Things a reader should know: a single-link URDF, parts without a
+    /// recovered joint, links without a mesh.
+    pub notes: Vec<String>,
+}
+
+/// Largest angle (radians) between a recovered axis and its screw's axis,
+/// and largest distance of a revolute origin from the screw's axis
+/// (relative to the origin's distance from the model origin, plus one),
+/// beyond which the joint is taken to belong to another model: a report
+/// stores both in f64, so the two agree far closer than this.
+const AGREEMENT: f64 = 1e-6;
+
+/// A joint checked against the model, ready to write.
+struct Checked {
+    index: usize,
+    screw: usize,
+    kind: JointType,
+    axis: DVec3,
+    origin: DVec3,
+    lower: f64,
+    upper: f64,
+    confidence: f32,
+    angles: Vec<f64>,
+}
+
+fn check_joints(model: &Model, joints: &[RecoveredJoint]) -> Result<Vec<Checked>> {
+    let ns = model.screws.len();
+    let mut seen = vec![None; ns];
+    let mut out = Vec::with_capacity(joints.len());
+    for (index, j) in joints.iter().enumerate() {
+        let bad = |message: String| ExportError::Joint {
+            index,
+            screw: j.screw,
+            message,
+        };
+        if j.screw >= ns {
+            return Err(bad(format!("the model has only {ns} screws")));
+        }
+        if let Some(other) = seen[j.screw] {
+            return Err(bad(format!("joint {other} already stands for this screw")));
+        }
+        seen[j.screw] = Some(index);
+        let screw = model.screws.screw(j.screw);
+        let kind_ok = matches!(
+            (j.kind, screw.kind),
+            (JointType::Revolute, ScrewKind::Revolute)
+                | (JointType::Prismatic, ScrewKind::Prismatic)
+        );
+        if !kind_ok {
+            return Err(bad(format!(
+                "it is {} but the model's screw is {:?}",
+                j.kind.as_str(),
+                screw.kind
+            )));
+        }
+        let axis = DVec3::from_array(j.axis);
+        let origin = DVec3::from_array(j.origin);
+        if !axis.is_finite() || axis.length() < 1e-12 {
+            return Err(bad(format!("axis {:?} is not a direction", j.axis)));
+        }
+        if !origin.is_finite() {
+            return Err(bad(format!("origin {:?} is not finite", j.origin)));
+        }
+        let axis = axis.normalize();
+        let dot = axis.dot(screw.direction()).clamp(-1.0, 1.0);
+        if dot.acos() > AGREEMENT {
+            return Err(bad(format!(
+                "axis {:?} is {:.3e} rad off the model's screw axis {:?} (a joint of another \
+                 model, or an axis with its sign flipped)",
+                j.axis,
+                dot.acos(),
+                screw.direction().to_array()
+            )));
+        }
+        if screw.kind == ScrewKind::Revolute {
+            let off = (origin - screw.point_nearest(origin)).length();
+            if off > AGREEMENT * (1.0 + origin.length()) {
+                return Err(bad(format!(
+                    "origin {:?} is {off:.3e} off the model's screw axis",
+                    j.origin
+                )));
+            }
+        }
+        if j.angles.is_empty() {
+            return Err(bad("no joint values to take the limits from".into()));
+        }
+        if let Some(v) = j.angles.iter().find(|v| !v.is_finite()) {
+            return Err(bad(format!("joint value {v} is not finite")));
+        }
+        let lower = j.angles.iter().copied().fold(f64::INFINITY, f64::min);
+        let upper = j.angles.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        out.push(Checked {
+            index,
+            screw: j.screw,
+            kind: j.kind,
+            axis,
+            origin,
+            lower,
+            upper,
+            confidence: j.confidence,
+            angles: j.angles.clone(),
+        });
+    }
+    Ok(out)
+}
+
+/// Escapes text for an XML attribute value.
+fn xml_attr(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// Three numbers as URDF writes vectors; `{}` on f64 prints the shortest
+/// text that reads back exactly.
+fn v3(v: DVec3) -> String {
+    format!("{} {} {}", v.x, v.y, v.z)
+}
+
+/// `mesh` moved by `-offset` (into a link frame at `offset`).
+fn shifted(mesh: &Mesh, offset: DVec3) -> Mesh {
+    Mesh {
+        vertices: mesh
+            .vertices
+            .iter()
+            .map(|v| {
+                (DVec3::from_array(v.map(f64::from)) - offset)
+                    .as_vec3()
+                    .to_array()
+            })
+            .collect(),
+        triangles: mesh.triangles.clone(),
+    }
+}
+
+/// Writes the URDF of the module documentation for `model` with the
+/// recovered `joints` (from `report.json` or
+/// [`screwsplat_eval::joints_from_model`]) into `dir` (created when
+/// missing). `meshes` are the part meshes ([`part_meshes`], or any others
+/// in the model's frame at joint values 0); links whose part has none are
+/// written without geometry and noted.
+///
+/// Joints must fit the model: an existing screw each, at most one joint per
+/// screw, the screw's kind, its axis (same sign) and, for revolute joints,
+/// an origin on it. Everything is checked before the first file is written.
+pub fn write_urdf(
+    dir: &Path,
+    model: &Model,
+    joints: &[RecoveredJoint],
+    meshes: &[PartMeshInput],
+    opts: &UrdfOptions,
+) -> Result<UrdfExport> {
+    screwsplat_eval::pose::check_model(model)?;
+    let name = opts.name.trim();
+    if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
+        return Err(ExportError::Options(format!(
+            "robot name {:?} must be a non-empty file name without path separators",
+            opts.name
+        )));
+    }
+    for (what, v) in [("effort", opts.effort), ("velocity", opts.velocity)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(ExportError::Options(format!(
+                "{what} limit {v} must be finite and not negative"
+            )));
+        }
+    }
+    let checked = check_joints(model, joints)?;
+    let n_parts = model.gaussians.n_parts;
+    let mut by_part: Vec<Option<&Mesh>> = vec![None; n_parts];
+    for (k, m) in meshes.iter().enumerate() {
+        if m.part >= n_parts {
+            return Err(ExportError::Options(format!(
+                "mesh {k} is for part {}, but the model has {n_parts} parts",
+                m.part
+            )));
+        }
+        if by_part[m.part].is_some() {
+            return Err(ExportError::Options(format!(
+                "two meshes are given for part {}",
+                m.part
+            )));
+        }
+        m.mesh
+            .validate()
+            .map_err(|e| ExportError::Options(format!("mesh {k} (part {}): {e}", m.part)))?;
+        by_part[m.part] = Some(&m.mesh);
+    }
+
+    let mut notes = Vec::new();
+    if checked.is_empty() {
+        notes.push(
+            "no recovered joints: the URDF has a single link, base_link, holding the whole object"
+                .to_string(),
+        );
+    }
+    // Links and the meshes they carry, in link frames.
+    let mut links: Vec<(String, Vec<(String, Mesh)>)> = Vec::new();
+    let mut base_geometry = Vec::new();
+    if let Some(m) = by_part[0] {
+        base_geometry.push(("base_link".to_string(), m.clone()));
+    }
+    let articulated: Vec<usize> = checked.iter().map(|c| c.screw + 1).collect();
+    for (p, m) in by_part.iter().enumerate().skip(1) {
+        if let (Some(m), false) = (m, articulated.contains(&p)) {
+            notes.push(format!(
+                "part {p} (screw {}) has no recovered joint: its mesh is fixed to base_link",
+                p - 1
+            ));
+            base_geometry.push((format!("base_link_part_{p}"), (*m).clone()));
+        }
+    }
+    if base_geometry.is_empty() {
+        notes.push("base_link has no mesh (none was given for the base)".into());
+    }
+    links.push(("base_link".into(), base_geometry));
+    for c in &checked {
+        let link = format!("part_{}", c.screw + 1);
+        let geometry = match by_part[c.screw + 1] {
+            Some(m) => vec![(link.clone(), shifted(m, c.origin))],
+            None => {
+                notes.push(format!(
+                    "{link} (joint_{}) has no mesh (none was given for part {})",
+                    c.screw,
+                    c.screw + 1
+                ));
+                Vec::new()
+            }
+        };
+        links.push((link, geometry));
+    }
+
+    // The object's size, from the meshes in the model frame (or the
+    // Gaussian centres when there are none).
+    let world_points: Vec<[f32; 3]> = by_part
+        .iter()
+        .flatten()
+        .flat_map(|m| m.vertices.iter().copied())
+        .collect();
+    let pts = if world_points.is_empty() {
+        &model.gaussians.means
+    } else {
+        &world_points
+    };
+    let size_note = match screwsplat_geometry::bounds_of(pts) {
+        Some((lo, hi)) => {
+            let e = hi - lo;
+            format!(
+                "Object size: bounding box {:.4} x {:.4} x {:.4} (largest side {:.4}) from \
+                 ({:.4}, {:.4}, {:.4}) to ({:.4}, {:.4}, {:.4}) in the zero configuration.",
+                e.x,
+                e.y,
+                e.z,
+                e.max_element(),
+                lo.x,
+                lo.y,
+                lo.z,
+                hi.x,
+                hi.y,
+                hi.z
+            )
+        }
+        None => "Object size: unknown (no mesh and no Gaussian).".into(),
+    };
+
+    let mut x = String::new();
+    let _ = writeln!(x, "<?xml version=\"1.0\"?>");
+    let _ = writeln!(
+        x,
+        "<!-- Articulated object recovered from images by ScrewSplat: {} joint(s).",
+        checked.len()
+    );
+    let _ = writeln!(
+        x,
+        "     Lengths are in the scene units of the fit, those of the dataset's cameras \
+         (metres for datasets made by screwsplat synth, which scales objects to a 0.4 m \
+         largest side unless told otherwise)."
+    );
+    let _ = writeln!(x, "     {size_note}");
+    let _ = writeln!(
+        x,
+        "     Joint limits are the range of the recovered joint values; effort {} and \
+         velocity {} are placeholders (not observable in images). No inertials. -->",
+        opts.effort, opts.velocity
+    );
+    let _ = writeln!(x, "<robot name=\"{}\">", xml_attr(name));
+    let mut mesh_files = Vec::new();
+    let mut to_write = Vec::new();
+    for (link, geometry) in &links {
+        if geometry.is_empty() {
+            let _ = writeln!(x, "  <link name=\"{link}\"/>");
+            continue;
+        }
+        let _ = writeln!(x, "  <link name=\"{link}\">");
+        for (file, mesh) in geometry {
+            let rel = format!("meshes/{file}.obj");
+            for tag in ["visual", "collision"] {
+                let _ = writeln!(x, "    <{tag}>");
+                let _ = writeln!(x, "      <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>");
+                let _ = writeln!(x, "      <geometry>");
+                let _ = writeln!(x, "        <mesh filename=\"{rel}\"/>");
+                let _ = writeln!(x, "      </geometry>");
+                let _ = writeln!(x, "    </{tag}>");
+            }
+            mesh_files.push(dir.join(&rel));
+            to_write.push((dir.join(&rel), mesh));
+        }
+        let _ = writeln!(x, "  </link>");
+    }
+    for c in &checked {
+        let values: Vec<String> = c.angles.iter().map(|v| format!("{v:.6}")).collect();
+        let _ = writeln!(
+            x,
+            "  <!-- Recovered joint {} = screw {} (confidence {:.3}); joint values per \
+             training configuration: {}. -->",
+            c.index,
+            c.screw,
+            c.confidence,
+            values.join(", ")
+        );
+        let _ = writeln!(
+            x,
+            "  <joint name=\"joint_{}\" type=\"{}\">",
+            c.screw,
+            c.kind.as_str()
+        );
+        let _ = writeln!(x, "    <parent link=\"base_link\"/>");
+        let _ = writeln!(x, "    <child link=\"part_{}\"/>", c.screw + 1);
+        let _ = writeln!(x, "    <origin xyz=\"{}\" rpy=\"0 0 0\"/>", v3(c.origin));
+        let _ = writeln!(x, "    <axis xyz=\"{}\"/>", v3(c.axis));
+        let _ = writeln!(
+            x,
+            "    <limit lower=\"{}\" upper=\"{}\" effort=\"{}\" velocity=\"{}\"/>",
+            c.lower, c.upper, opts.effort, opts.velocity
+        );
+        let _ = writeln!(x, "  </joint>");
+    }
+    let _ = writeln!(x, "</robot>");
+
+    create_dir(&dir.join("meshes"))?;
+    for (path, mesh) in &to_write {
+        mesh.write_obj(path)?;
+    }
+    let urdf = dir.join(format!("{name}.urdf"));
+    write_atomic(&urdf, x.as_bytes())?;
+    Ok(UrdfExport {
+        urdf,
+        meshes: mesh_files,
+        links: links.len(),
+        joints: checked.len(),
+        notes,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::test_model;
+    use glam::{DMat3, DQuat};
+    use screwsplat_eval::joints_from_model;
+
+    /// A small tetrahedron around `c`.
+    fn tetra(c: [f32; 3]) -> Mesh {
+        let d = 0.02;
+        Mesh::new(
+            vec![
+                [c[0] + d, c[1], c[2]],
+                [c[0], c[1] + d, c[2]],
+                [c[0], c[1], c[2] + d],
+                [c[0] - 0.3 * d, c[1] - 0.2 * d, c[2] - 0.4 * d],
+            ],
+            vec![[0, 1, 2], [0, 3, 1], [1, 3, 2], [2, 3, 0]],
+        )
+        .unwrap()
+    }
+
+    fn meshes() -> Vec<PartMeshInput> {
+        [[0.0, 0.0, -0.03], [0.01, 0.02, 0.07], [0.08, -0.01, -0.05]]
+            .into_iter()
+            .enumerate()
+            .map(|(part, c)| PartMeshInput {
+                part,
+                mesh: tetra(c),
+            })
+            .collect()
+    }
+
+    fn read_obj(path: &Path) -> Vec<DVec3> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .filter_map(|l| l.strip_prefix("v "))
+            .map(|l| {
+                let v: Vec<f64> = l.split_whitespace().map(|w| w.parse().unwrap()).collect();
+                DVec3::new(v[0], v[1], v[2])
+            })
+            .collect()
+    }
+
+    /// URDF `rpy` (fixed axes x, y, z: `R = Rz(yaw) Ry(pitch) Rx(roll)`).
+    fn rpy(v: [f64; 3]) -> DMat3 {
+        DMat3::from_rotation_z(v[2]) * DMat3::from_rotation_y(v[1]) * DMat3::from_rotation_x(v[0])
+    }
+
+    #[test]
+    fn the_urdf_parses_and_moves_parts_like_the_screws() {
+        let model = test_model();
+        let joints = joints_from_model(&model, 0.1);
+        assert_eq!(joints.len(), 2);
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("export");
+        let meshes = meshes();
+        let r = write_urdf(&out, &model, &joints, &meshes, &UrdfOptions::default()).unwrap();
+        assert_eq!((r.links, r.joints), (3, 2));
+        assert!(r.notes.is_empty(), "{:?}", r.notes);
+        assert_eq!(r.urdf, out.join("object.urdf"));
+        let text = std::fs::read_to_string(&r.urdf).unwrap();
+        assert!(text.contains("Lengths are in the scene units"));
+        let robot = urdf_rs::read_file(&r.urdf).unwrap();
+        assert_eq!(robot.name, "object");
+        assert_eq!(robot.links.len(), 3);
+        assert_eq!(robot.joints.len(), 2);
+        for link in &robot.links {
+            assert_eq!(link.visual.len(), 1, "{}", link.name);
+            assert_eq!(link.collision.len(), 1, "{}", link.name);
+            let urdf_rs::Geometry::Mesh { filename, .. } = &link.visual[0].geometry else {
+                panic!("{}: not a mesh", link.name);
+            };
+            assert!(out.join(filename).is_file(), "{filename} missing");
+        }
+        for j in &joints {
+            let screw = model.screws.screw(j.screw);
+            let uj = robot
+                .joints
+                .iter()
+                .find(|u| u.name == format!("joint_{}", j.screw))
+                .unwrap();
+            let want_type = match j.kind {
+                JointType::Revolute => urdf_rs::JointType::Revolute,
+                JointType::Prismatic => urdf_rs::JointType::Prismatic,
+            };
+            assert_eq!(uj.joint_type, want_type);
+            assert_eq!(uj.parent.link, "base_link");
+            let axis = DVec3::from_array(uj.axis.xyz.0);
+            assert!(axis.abs_diff_eq(DVec3::from_array(j.axis), 1e-12));
+            let origin = DVec3::from_array(uj.origin.xyz.0);
+            assert!(origin.abs_diff_eq(DVec3::from_array(j.origin), 1e-12));
+            let lo = j.angles.iter().copied().fold(f64::MAX, f64::min);
+            let hi = j.angles.iter().copied().fold(f64::MIN, f64::max);
+            assert_eq!((uj.limit.lower, uj.limit.upper), (lo, hi));
+            assert!(hi > lo);
+            // The child link's mesh, moved by the URDF kinematics, lands
+            // where the screw moves the part's mesh.
+            let link = robot
+                .links
+                .iter()
+                .find(|l| l.name == uj.child.link)
+                .unwrap();
+            let urdf_rs::Geometry::Mesh { filename, .. } = &link.visual[0].geometry else {
+                panic!();
+            };
+            let local = read_obj(&out.join(filename));
+            let world = &meshes[j.screw + 1].mesh.vertices;
+            assert_eq!(local.len(), world.len());
+            let frame = rpy(uj.origin.rpy.0);
+            for t in [lo, hi, 0.5 * (lo + hi), -0.3] {
+                let motion = screw.exp(t);
+                for (l, w) in local.iter().zip(world) {
+                    let in_joint = match uj.joint_type {
+                        urdf_rs::JointType::Revolute => DQuat::from_axis_angle(axis, t) * *l,
+                        _ => *l + axis * t,
+                    };
+                    let got = origin + frame * in_joint;
+                    let want = motion.transform_point(DVec3::from_array(w.map(f64::from)));
+                    assert!(
+                        (got - want).length() < 1e-6,
+                        "joint {} at {t}: {got} vs {want}",
+                        j.screw
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fused_part_meshes_sit_on_their_parts() {
+        let model = test_model();
+        let meshes = part_meshes(
+            &model,
+            &MeshOptions {
+                width: 48,
+                height: 36,
+            },
+        )
+        .unwrap();
+        assert_eq!(meshes.iter().map(|m| m.part).collect::<Vec<_>>(), [0, 1, 2]);
+        for m in &meshes {
+            assert!(!m.mesh.is_empty(), "part {}", m.part);
+            let centres: Vec<[f32; 3]> = (0..model.gaussians.len())
+                .filter(|&i| model.dominant_part(i) == m.part)
+                .map(|i| model.gaussians.means[i])
+                .collect();
+            let (lo, hi) = screwsplat_geometry::bounds_of(&centres).unwrap();
+            // Within a few splat radii (about 2 cm here) of the centres.
+            for v in &m.mesh.vertices {
+                let p = DVec3::from_array(v.map(f64::from));
+                assert!(
+                    p.cmpge(lo - 0.05).all() && p.cmple(hi + 0.05).all(),
+                    "part {}: {p} outside {lo}..{hi}",
+                    m.part
+                );
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let joints = joints_from_model(&model, 0.1);
+        let r = write_urdf(
+            dir.path(),
+            &model,
+            &joints,
+            &meshes,
+            &UrdfOptions::default(),
+        )
+        .unwrap();
+        assert!(r.notes.is_empty(), "{:?}", r.notes);
+        assert_eq!(r.meshes.len(), 3);
+    }
+
+    #[test]
+    fn no_joints_give_a_single_link_and_say_so() {
+        let model = test_model();
+        let dir = tempfile::tempdir().unwrap();
+        let r = write_urdf(dir.path(), &model, &[], &meshes(), &UrdfOptions::default()).unwrap();
+        assert_eq!((r.links, r.joints), (1, 0));
+        assert!(r.notes[0].contains("single link"), "{:?}", r.notes);
+        assert!(r.notes.iter().any(|n| n.contains("part 2 (screw 1)")));
+        let robot = urdf_rs::read_file(&r.urdf).unwrap();
+        assert_eq!(robot.links.len(), 1);
+        assert!(robot.joints.is_empty());
+        // The base carries every part's mesh, fixed.
+        assert_eq!(robot.links[0].visual.len(), 3);
+        assert!(r.meshes.iter().all(|m| m.is_file()));
+    }
+
+    #[test]
+    fn bad_paths_and_joints_are_clear_errors() {
+        let model = test_model();
+        let joints = joints_from_model(&model, 0.1);
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("a_file");
+        std::fs::write(&file, b"x").unwrap();
+        let e = write_urdf(
+            &file.join("out"),
+            &model,
+            &joints,
+            &meshes(),
+            &UrdfOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("a_file/out/meshes: cannot create the output folder"),
+            "{e}"
+        );
+        let e = write_urdf(&file, &model, &joints, &meshes(), &UrdfOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot create the output folder"), "{e}");
+        let mut wrong = joints.clone();
+        wrong[0].axis = wrong[0].axis.map(|v| -v);
+        let e = write_urdf(
+            dir.path(),
+            &model,
+            &wrong,
+            &meshes(),
+            &UrdfOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("recovered joint 0") && e.contains("off the model's screw axis"),
+            "{e}"
+        );
+        let mut wrong = joints.clone();
+        wrong[1].screw = 7;
+        let e = write_urdf(
+            dir.path(),
+            &model,
+            &wrong,
+            &meshes(),
+            &UrdfOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("only 2 screws"), "{e}");
+        let mut m = meshes();
+        m[1].part = 9;
+        let e = write_urdf(dir.path(), &model, &joints, &m, &UrdfOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("mesh 1 is for part 9"), "{e}");
+        // Nothing was written by the failed calls.
+        assert!(!dir.path().join("object.urdf").exists());
+    }
+}
