@@ -38,8 +38,20 @@ pub struct RenderArgs {
     pub height: u32,
     /// Output folder: `render.png`, `render_depth.png` (16-bit mm),
     /// `render_depth.f32` (raw little-endian camera z), `render_parts.png`.
+    #[arg(long, required_unless_present = "gif")]
+    pub out: Option<PathBuf>,
+    /// Animate joint J (its index in report.json) through its range and back.
+    #[arg(long, requires = "gif")]
+    pub sweep: Option<usize>,
+    /// Animate every joint in turn.
+    #[arg(long, requires = "gif", conflicts_with = "sweep")]
+    pub all: bool,
+    /// GIF file for --sweep / --all.
     #[arg(long)]
-    pub out: PathBuf,
+    pub gif: Option<PathBuf>,
+    /// Frames per sweep.
+    #[arg(long, default_value_t = 24)]
+    pub frames: usize,
 }
 
 /// Joint values for every screw from values given per report joint.
@@ -112,11 +124,35 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         (None, Some(k)) => Pose::Config(k),
         (None, None) => Pose::Config(0),
     };
-    let view = render_view(&model, pose, Selection::Whole, &cam, [1.0; 3])?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("cannot create {}", a.out.display()))?;
-    let files = view.write_files(&a.out, "render")?;
-    println!("wrote {files:?}");
+    if let Some(gif) = &a.gif {
+        let facts = read_report(&a.run.join("report.json"))?;
+        let sweep = match (a.sweep, a.all) {
+            (Some(j), _) => screwsplat_export::Sweep::Joint(j),
+            (None, true) => screwsplat_export::Sweep::All,
+            (None, false) => bail!("--gif needs --sweep J or --all"),
+        };
+        let mut opts = screwsplat_export::AnimOptions::new(cam);
+        opts.frames = a.frames.max(2);
+        opts.fixed = match &pose {
+            Pose::Values(v) => screwsplat_export::FixedPose::Values(v.to_vec()),
+            Pose::Config(k) => screwsplat_export::FixedPose::Config(*k),
+            Pose::Midpoint(k, _) => screwsplat_export::FixedPose::Config(*k),
+        };
+        let n = screwsplat_export::write_gif(gif, &model, &facts.joints, sweep, &opts)?;
+        println!("wrote {} ({n} frames)", gif.display());
+    }
+    if let Some(out) = &a.out {
+        let view = render_view(&model, pose, Selection::Whole, &cam, [1.0; 3])?;
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        let files = view.write_files(out, "render")?;
+        println!(
+            "wrote {}, {}, {} and {}",
+            files.rgb.display(),
+            files.depth_png.display(),
+            files.depth_f32.display(),
+            files.parts.display()
+        );
+    }
     Ok(())
 }
 

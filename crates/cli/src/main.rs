@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 
 mod estimate;
 mod evaluate;
+mod export;
 mod goal;
 mod plan;
 
@@ -67,6 +68,10 @@ enum Command {
     Bench(evaluate::BenchArgs),
     /// Pick target joint values from a text prompt with CLIP.
     Goal(goal::GoalArgs),
+    /// Export a fitted model: URDF with part meshes, or 3DGS PLY.
+    Export(export::ExportArgs),
+    /// Draw the summary sheet of a run (RUN/summary.png).
+    Summary(export::SummaryArgs),
 }
 
 #[derive(clap::Args)]
@@ -184,6 +189,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval(a) => evaluate::eval(&a),
         Command::Bench(a) => evaluate::bench(&a, cli.quiet),
         Command::Goal(a) => goal::goal(&a),
+        Command::Export(a) => export::export(&a),
+        Command::Summary(a) => export::summary(&a),
         Command::Objects => {
             for n in builtin::BUILTIN_NAMES {
                 println!("{n:12} {}", builtin::describe(n).unwrap_or(""));
@@ -350,6 +357,10 @@ fn fit_dataset(
         }
     })?;
     pb.finish_and_clear();
+    let sheet = out.join("summary.png");
+    if let Err(e) = export::write_run_summary(out, Some(ds), &sheet) {
+        eprintln!("warning: the summary sheet could not be drawn: {e:#}");
+    }
     Ok(rep)
 }
 

@@ -281,3 +281,58 @@ fn render_writes_every_image_and_checks_the_angles() {
     let (ok, _, err) = screwsplat(&["render", run, "--camera", "60", "--out", out_s]);
     assert!(!ok && err.contains("not a rig camera"), "{err}");
 }
+
+#[test]
+fn export_and_summary_write_their_files() {
+    let dir = tempfile::tempdir().unwrap();
+    write_run(dir.path());
+    let run = dir.path().to_str().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let (ok, out, err) = screwsplat(&[
+        "export",
+        run,
+        "--urdf",
+        &p("urdf"),
+        "--ply",
+        &p("g.ply"),
+        "--mesh-width",
+        "64",
+        "--mesh-height",
+        "48",
+    ]);
+    assert!(ok, "export failed: {err}");
+    assert!(out.contains("1 joint(s)"), "{out}");
+    let urdf = std::fs::read_to_string(dir.path().join("urdf").join(format!(
+        "{}.urdf",
+        dir.path().file_name().unwrap().to_string_lossy().replace(['.', ' '], "_")
+    )))
+    .unwrap();
+    assert!(urdf.contains("type=\"revolute\""), "{urdf}");
+    let ply = std::fs::read(dir.path().join("g.ply")).unwrap();
+    assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\nelement vertex 400\n"));
+    let (ok, _, err) = screwsplat(&["export", run, "--ply", &p("g.ply"), "--config", "9"]);
+    assert!(!ok && err.contains("--config 9 does not exist"), "{err}");
+    let (ok, _, err) = screwsplat(&[
+        "render",
+        run,
+        "--sweep",
+        "0",
+        "--gif",
+        &p("lid.gif"),
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--frames",
+        "4",
+    ]);
+    assert!(ok, "render --gif failed: {err}");
+    assert!(
+        std::fs::read(dir.path().join("lid.gif"))
+            .unwrap()
+            .starts_with(b"GIF89a")
+    );
+    let (ok, _, err) = screwsplat(&["summary", run, "--out", &p("summary.png")]);
+    assert!(ok, "summary failed: {err}");
+    assert!(image::open(dir.path().join("summary.png")).unwrap().width() > 300);
+}

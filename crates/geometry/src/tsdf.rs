@@ -45,6 +45,9 @@ impl TsdfGrid {
     /// Relative enlargement of each side of the box in
     /// [`TsdfGrid::for_bounds`].
     pub const PROTOCOL_MARGIN: f64 = 0.1;
+    /// No side of a [`TsdfGrid::for_bounds`] box is shorter than the
+    /// longest one divided by this.
+    pub const MIN_SIDE_FRACTION: f64 = 8.0;
 
     /// A grid from its first sample point, spacing and size.
     ///
@@ -110,16 +113,24 @@ impl TsdfGrid {
     /// half on either side, and the voxel size is the smallest side of the
     /// enlarged box divided by [`TsdfGrid::PROTOCOL_DIVISIONS`] (64).
     ///
-    /// Errors when the box is empty, inverted, not finite or flat along
-    /// some axis, since its smallest side would give no voxel size.
+    /// Sides shorter than the longest one divided by
+    /// [`TsdfGrid::MIN_SIDE_FRACTION`] are widened to that first.
+    ///
+    /// Errors when the box is a point, inverted or not finite.
     pub fn for_bounds(min: DVec3, max: DVec3) -> Result<Self> {
         check_box(min, max)?;
         let size = (max - min) * (1.0 + Self::PROTOCOL_MARGIN);
-        if size.min_element() <= 0.0 {
+        if size.max_element() <= 0.0 {
             return Err(GeometryError::Grid(format!(
-                "box {min} .. {max} is flat along an axis, so its smallest side gives no voxel size"
+                "box {min} .. {max} is a single point, so it gives no voxel size"
             )));
         }
+        // A flat or very thin box (one part of an object, such as a lid)
+        // would give a tiny voxel and a huge grid, and no room on either
+        // side of its surface: its thin sides grow to an eighth of the
+        // longest one. Boxes of whole objects are rarely that thin, so the
+        // protocol's rule is unchanged for them.
+        let size = size.max(DVec3::splat(size.max_element() / Self::MIN_SIDE_FRACTION));
         let centre = 0.5 * (min + max);
         let lo = centre - 0.5 * size;
         Self::covering(
@@ -431,16 +442,19 @@ mod tests {
     fn grid_rejects_bad_boxes() {
         let z = DVec3::ZERO;
         for (lo, hi) in [
-            (z, DVec3::new(1.0, 1.0, 0.0)),
+            (z, z),
             (DVec3::ONE, z),
             (z, DVec3::new(f64::NAN, 1.0, 1.0)),
-            (z, DVec3::new(1e6, 1e6, 1.0)),
         ] {
             assert!(
                 matches!(TsdfGrid::for_bounds(lo, hi), Err(GeometryError::Grid(_))),
                 "{lo} .. {hi}"
             );
         }
+        // A flat box gets thin sides of an eighth of its longest.
+        let flat = TsdfGrid::for_bounds(z, DVec3::new(1.0, 1.0, 0.0)).unwrap();
+        assert!((flat.voxel_size() - 1.1 / 8.0 / 64.0).abs() < 1e-12);
+        assert!(flat.origin().z < -0.06 && flat.max_point().z > 0.06);
         assert!(TsdfGrid::new(z, 0.0, [4, 4, 4]).is_err());
         assert!(TsdfGrid::new(z, 1.0, [1, 4, 4]).is_err());
         assert!(TsdfGrid::covering(z, DVec3::ONE, -1.0).is_err());

@@ -1,0 +1,184 @@
+//! `export` and `summary`: a fitted model as URDF, 3DGS PLY and pictures.
+
+use anyhow::{Context, Result, bail};
+use screwsplat_data::read_dataset;
+use screwsplat_eval::{MeshOptions, Selection, read_report};
+use screwsplat_export::{
+    SummaryOptions, UrdfOptions, part_meshes, write_model_ply, write_part_plys, write_summary,
+    write_urdf,
+};
+use screwsplat_model::{Model, load_model};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `export`.
+#[derive(clap::Args)]
+pub struct ExportArgs {
+    /// Run folder of a fit.
+    pub run: PathBuf,
+    /// Write a URDF with one link per recovered joint and part meshes into this folder.
+    #[arg(long, required_unless_present = "ply")]
+    pub urdf: Option<PathBuf>,
+    /// Write the Gaussians as a 3DGS PLY file.
+    #[arg(long)]
+    pub ply: Option<PathBuf>,
+    /// With --ply: one file per part beside it (`<stem>_part<p>.ply`).
+    #[arg(long)]
+    pub per_part: bool,
+    /// Pose of the PLY: the model's angles in this training configuration
+    /// (default: all joints at 0, the model's reference pose).
+    #[arg(long)]
+    pub config: Option<usize>,
+    /// Depth resolution for the part meshes.
+    #[arg(long, default_value_t = 320)]
+    pub mesh_width: u32,
+    /// Depth height for the part meshes.
+    #[arg(long, default_value_t = 240)]
+    pub mesh_height: u32,
+}
+
+fn load(run: &Path) -> Result<Model> {
+    let p = run.join("model.ssm");
+    Ok(load_model(&p)
+        .with_context(|| format!("cannot load the model {}", p.display()))?
+        .0)
+}
+
+/// Runs `export`.
+pub fn export(a: &ExportArgs) -> Result<()> {
+    let model = load(&a.run)?;
+    let facts = read_report(&a.run.join("report.json"))?;
+    if let Some(dir) = &a.urdf {
+        let meshes = part_meshes(
+            &model,
+            &MeshOptions {
+                width: a.mesh_width,
+                height: a.mesh_height,
+            },
+        )?;
+        let name = a
+            .run
+            .file_name()
+            .map(|n| n.to_string_lossy().replace(['.', ' '], "_"))
+            .filter(|n| !n.is_empty())
+            .unwrap_or_else(|| "object".into());
+        let out = write_urdf(
+            dir,
+            &model,
+            &facts.joints,
+            &meshes,
+            &UrdfOptions {
+                name,
+                ..UrdfOptions::default()
+            },
+        )?;
+        println!(
+            "wrote {} ({} link(s), {} joint(s), {} mesh file(s))",
+            out.urdf.display(),
+            out.links,
+            out.joints,
+            out.meshes.len()
+        );
+        for n in &out.notes {
+            println!("note: {n}");
+        }
+    }
+    if let Some(ply) = &a.ply {
+        let values: Vec<f64> = match a.config {
+            None => vec![0.0; model.screws.len()],
+            Some(k) => {
+                if k >= model.n_configs() {
+                    bail!(
+                        "--config {k} does not exist: the model has {} configurations",
+                        model.n_configs()
+                    );
+                }
+                (0..model.screws.len())
+                    .map(|j| model.angles.angle(k, j))
+                    .collect()
+            }
+        };
+        if a.per_part {
+            let dir = ply.parent().filter(|d| !d.as_os_str().is_empty());
+            let dir = dir.map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+            let stem = ply
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "gaussians".into());
+            for f in write_part_plys(&dir, &stem, &model, &values)? {
+                println!(
+                    "wrote {} (part {}, {} Gaussians)",
+                    f.path.display(),
+                    f.part,
+                    f.gaussians
+                );
+            }
+        } else {
+            let n = write_model_ply(ply, &model, &values, Selection::Whole)?;
+            println!("wrote {} ({n} Gaussians)", ply.display());
+        }
+    }
+    Ok(())
+}
+
+/// Arguments of `summary`.
+#[derive(clap::Args)]
+pub struct SummaryArgs {
+    /// Run folder of a fit.
+    pub run: PathBuf,
+    /// The fitted dataset, for the input images (default: the one report.json names).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// Output image (default RUN/summary.png).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Writes the summary sheet of a run.
+pub fn write_run_summary(
+    run: &Path,
+    dataset: Option<&screwsplat_data::Dataset>,
+    out: &Path,
+) -> Result<()> {
+    let model = load(run)?;
+    let facts = read_report(&run.join("report.json"))?;
+    let title = format!(
+        "{}: {} joint(s)",
+        run.file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        facts.joints.len()
+    );
+    write_summary(
+        out,
+        &model,
+        &facts.joints,
+        dataset,
+        Some(run),
+        &SummaryOptions {
+            title,
+            ..SummaryOptions::default()
+        },
+    )?;
+    Ok(())
+}
+
+/// Runs `summary`.
+pub fn summary(a: &SummaryArgs) -> Result<()> {
+    let ds_path = match &a.dataset {
+        Some(p) => Some(p.clone()),
+        None => {
+            let text = std::fs::read_to_string(a.run.join("report.json")).ok();
+            text.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+                .and_then(|v| v["dataset"].as_str().map(PathBuf::from))
+                .filter(|p| p.is_dir())
+        }
+    };
+    let ds = match &ds_path {
+        Some(p) => Some(read_dataset(p)?),
+        None => None,
+    };
+    let out = a.out.clone().unwrap_or_else(|| a.run.join("summary.png"));
+    write_run_summary(&a.run, ds.as_ref(), &out)?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
