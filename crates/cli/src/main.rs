@@ -216,6 +216,10 @@ fn progress_bar(total: u64, quiet: bool, what: &str) -> ProgressBar {
 
 fn synth(a: &SynthArgs, quiet: bool) -> Result<PathBuf> {
     let source = ObjectSource::parse(&a.object)?;
+    if let Some(parent) = a.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
     let opts = SynthOptions {
         width: a.width,
         height: a.height,

@@ -441,11 +441,7 @@ mod tests {
     #[test]
     fn grid_rejects_bad_boxes() {
         let z = DVec3::ZERO;
-        for (lo, hi) in [
-            (z, z),
-            (DVec3::ONE, z),
-            (z, DVec3::new(f64::NAN, 1.0, 1.0)),
-        ] {
+        for (lo, hi) in [(z, z), (DVec3::ONE, z), (z, DVec3::new(f64::NAN, 1.0, 1.0))] {
             assert!(
                 matches!(TsdfGrid::for_bounds(lo, hi), Err(GeometryError::Grid(_))),
                 "{lo} .. {hi}"
