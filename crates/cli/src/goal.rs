@@ -72,6 +72,9 @@ pub struct GoalResult {
     pub evaluations: usize,
 }
 
+/// An RGB image `[y][x][c]` in `[0, 1]` with its width and height.
+pub type RgbBuffer = (Vec<f32>, usize, usize);
+
 /// What the goal is measured against.
 pub struct GoalQuery<'a> {
     /// The current appearance: RGB `[y][x][c]` in `[0, 1]`, width, height.
@@ -88,7 +91,7 @@ pub struct GoalQuery<'a> {
 /// optimisation. `render` returns an RGB image `[y][x][c]` in `[0, 1]`.
 pub fn choose(
     clip: &ClipModel,
-    render: &dyn Fn(&[f64]) -> Result<(Vec<f32>, usize, usize)>,
+    render: &dyn Fn(&[f64]) -> Result<RgbBuffer>,
     q: &GoalQuery<'_>,
     bounds: &[(f64, f64)],
     bo: &BoOptions,

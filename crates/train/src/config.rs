@@ -103,7 +103,7 @@ pub struct TrainConfig {
     /// to the base or to a parallel screw of the same type while the image
     /// loss rises by at most this fraction; 0 turns it off and keeps the
     /// official pruning alone.
-    #[arg(long, default_value_t = 0.25, help_heading = "Screws")]
+    #[arg(long, default_value_t = 0.15, help_heading = "Screws")]
     pub fold_tolerance: f64,
     /// Training views per configuration on which a fold's loss is measured.
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
@@ -147,7 +147,7 @@ impl Default for TrainConfig {
             min_confidence: 0.1,
             min_range_revolute: 0.1,
             min_range_prismatic: 0.03,
-            fold_tolerance: 0.25,
+            fold_tolerance: 0.15,
             fold_views: 12,
             motion_lr_scale: None,
             checkpoint_every: 500,

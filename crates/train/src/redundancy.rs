@@ -35,7 +35,7 @@ pub struct FoldConfig {
 impl Default for FoldConfig {
     fn default() -> Self {
         Self {
-            tolerance: 0.25,
+            tolerance: 0.15,
             max_axis_deg: 30.0,
             lambda_dssim: 0.2,
         }
@@ -181,7 +181,7 @@ pub fn fold_redundant(
         let before = views.loss(model, raster, ropts, cfg.lambda_dssim)?;
         let mut best: Option<(f64, usize, FoldTarget, Model)> = None;
         let mut costs = vec![f64::INFINITY; model.screws.len()];
-        for j in 0..model.screws.len() {
+        for (j, cost) in costs.iter_mut().enumerate() {
             if model.screws.items[j].fixed_confidence {
                 continue;
             }
@@ -191,7 +191,7 @@ pub fn fold_redundant(
                     continue;
                 }
                 let loss = views.loss(&trial, raster, ropts, cfg.lambda_dssim)?;
-                costs[j] = costs[j].min(loss / before.max(1e-12) - 1.0);
+                *cost = cost.min(loss / before.max(1e-12) - 1.0);
                 if best.as_ref().is_none_or(|b| loss < b.0) {
                     best = Some((loss, j, target, trial));
                 }
