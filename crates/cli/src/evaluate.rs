@@ -473,6 +473,7 @@ fn bench_one(
             resume,
             !resume,
             quiet || a.jobs > 1,
+            None,
         )?;
         eprintln!(
             "{tag}: {} joint(s) in {:.0} s",

@@ -16,15 +16,19 @@ pub struct ExportArgs {
     /// Run folder of a fit.
     pub run: PathBuf,
     /// Write a URDF with one link per recovered joint and part meshes into this folder.
-    #[arg(long, required_unless_present = "ply")]
+    #[arg(long, required_unless_present_any = ["ply", "meshes"])]
     pub urdf: Option<PathBuf>,
     /// Write the Gaussians as a 3DGS PLY file.
     #[arg(long)]
     pub ply: Option<PathBuf>,
+    /// Write meshes (TSDF of depth renders) of the whole object and of each
+    /// part, as PLY and OBJ, into this folder.
+    #[arg(long)]
+    pub meshes: Option<PathBuf>,
     /// With --ply: one file per part beside it (`<stem>_part<p>.ply`).
     #[arg(long)]
     pub per_part: bool,
-    /// Pose of the PLY: the model's angles in this training configuration
+    /// Pose of the PLY and meshes: the model's angles in this training configuration
     /// (default: all joints at 0, the model's reference pose).
     #[arg(long)]
     pub config: Option<usize>,
@@ -82,21 +86,53 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             println!("note: {n}");
         }
     }
-    if let Some(ply) = &a.ply {
-        let values: Vec<f64> = match a.config {
-            None => vec![0.0; model.screws.len()],
-            Some(k) => {
-                if k >= model.n_configs() {
-                    bail!(
-                        "--config {k} does not exist: the model has {} configurations",
-                        model.n_configs()
-                    );
-                }
-                (0..model.screws.len())
-                    .map(|j| model.angles.angle(k, j))
-                    .collect()
+    let values: Vec<f64> = match a.config {
+        None => vec![0.0; model.screws.len()],
+        Some(k) => {
+            if k >= model.n_configs() {
+                bail!(
+                    "--config {k} does not exist: the model has {} configurations",
+                    model.n_configs()
+                );
             }
-        };
+            (0..model.screws.len())
+                .map(|j| model.angles.angle(k, j))
+                .collect()
+        }
+    };
+    if let Some(dir) = &a.meshes {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let meshes = screwsplat_eval::mesh_parts(
+            &model,
+            &values,
+            &MeshOptions {
+                width: a.mesh_width,
+                height: a.mesh_height,
+            },
+        )?;
+        for m in &meshes {
+            let stem = match m.selection {
+                Selection::Whole => "whole".to_string(),
+                Selection::Part(0) => "base".to_string(),
+                Selection::Part(p) => format!("part{p}"),
+            };
+            let ply = dir.join(format!("{stem}.ply"));
+            m.mesh
+                .write_ply(&ply)
+                .with_context(|| format!("cannot write {}", ply.display()))?;
+            let obj = dir.join(format!("{stem}.obj"));
+            m.mesh
+                .write_obj(&obj)
+                .with_context(|| format!("cannot write {}", obj.display()))?;
+            println!(
+                "wrote {} and {} ({} triangles)",
+                ply.display(),
+                obj.display(),
+                m.mesh.triangles.len()
+            );
+        }
+    }
+    if let Some(ply) = &a.ply {
         if a.per_part {
             let dir = ply.parent().filter(|d| !d.as_os_str().is_empty());
             let dir = dir.map_or_else(|| PathBuf::from("."), Path::to_path_buf);

@@ -87,6 +87,11 @@ struct FitArgs {
     /// Start over even if --out already holds a run.
     #[arg(long)]
     force: bool,
+    /// Start from the Gaussians of this 3DGS PLY file (a point cloud or an
+    /// exported model) instead of random ones; part probabilities start
+    /// uniform, as in the paper.
+    #[arg(long)]
+    init_ply: Option<PathBuf>,
     #[command(flatten)]
     train: TrainConfig,
 }
@@ -171,6 +176,25 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Fit(a) => {
             let ds = read_dataset(&a.dataset)?;
+            let init = match &a.init_ply {
+                None => None,
+                Some(p) => {
+                    let screws = match a.train.spawn {
+                        Some(_) => 1,
+                        None => a.train.revolute_screws + a.train.prismatic_screws,
+                    };
+                    let sh = ((a.train.sh_degree + 1) * (a.train.sh_degree + 1)) as usize;
+                    let opts = screwsplat_export::ImportOptions {
+                        n_parts: screws + 1,
+                        sh_coeffs: Some(sh),
+                        ..Default::default()
+                    };
+                    Some(
+                        screwsplat_export::import_ply(p, &screwsplat_export::Parts::Uniform, &opts)
+                            .with_context(|| format!("cannot start from {}", p.display()))?,
+                    )
+                }
+            };
             let rep = fit_dataset(
                 &ds,
                 &a.dataset,
@@ -179,6 +203,7 @@ fn run(cli: Cli) -> Result<()> {
                 a.resume,
                 a.force,
                 cli.quiet,
+                init,
             )?;
             print_joints(&rep, &ds);
             Ok(())
@@ -312,7 +337,7 @@ fn demo(out: &Path, iterations: Option<u64>, quiet: bool) -> Result<()> {
         iterations,
         ..TrainConfig::default()
     };
-    let rep = fit_dataset(&ds, &dir, &run, config, false, true, quiet)?;
+    let rep = fit_dataset(&ds, &dir, &run, config, false, true, quiet, None)?;
     print_joints(&rep, &ds);
     println!(
         "Report: {}; training curves: {}",
@@ -322,6 +347,7 @@ fn demo(out: &Path, iterations: Option<u64>, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn fit_dataset(
     ds: &Dataset,
     path: &Path,
@@ -330,6 +356,7 @@ fn fit_dataset(
     resume: bool,
     force: bool,
     quiet: bool,
+    init: Option<screwsplat_model::PartGaussians>,
 ) -> Result<RunReport> {
     let total = config.resolved().iterations;
     let pb = if quiet {
@@ -350,6 +377,7 @@ fn fit_dataset(
         force,
         dataset_path: path.display().to_string(),
         stop_after: None,
+        init,
     };
     let rep = screwsplat_train::fit(ds, &opts, &mut |s| {
         pb.set_position(s.step);

@@ -295,6 +295,8 @@ fn export_and_summary_write_their_files() {
         &p("urdf"),
         "--ply",
         &p("g.ply"),
+        "--meshes",
+        &p("meshes"),
         "--mesh-width",
         "64",
         "--mesh-height",
@@ -308,6 +310,16 @@ fn export_and_summary_write_their_files() {
     )))
     .unwrap();
     assert!(urdf.contains("type=\"revolute\""), "{urdf}");
+    for f in ["whole", "base", "part1"] {
+        assert!(
+            dir.path().join("meshes").join(format!("{f}.ply")).is_file(),
+            "{f}"
+        );
+        assert!(
+            dir.path().join("meshes").join(format!("{f}.obj")).is_file(),
+            "{f}"
+        );
+    }
     let ply = std::fs::read(dir.path().join("g.ply")).unwrap();
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\nelement vertex 400\n"));
     let (ok, _, err) = screwsplat(&["export", run, "--ply", &p("g.ply"), "--config", "9"]);
@@ -335,4 +347,66 @@ fn export_and_summary_write_their_files() {
     let (ok, _, err) = screwsplat(&["summary", run, "--out", &p("summary.png")]);
     assert!(ok, "summary failed: {err}");
     assert!(image::open(dir.path().join("summary.png")).unwrap().width() > 300);
+}
+
+#[test]
+fn a_fit_can_start_from_an_exported_ply() {
+    let dir = tempfile::tempdir().unwrap();
+    write_run(dir.path());
+    let run = dir.path().to_str().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let (ok, _, err) = screwsplat(&["export", run, "--ply", &p("g.ply")]);
+    assert!(ok, "export failed: {err}");
+    let (ok, _, err) = screwsplat(&[
+        "synth",
+        "drawer",
+        "--out",
+        &p("ds"),
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--views",
+        "4",
+        "--samples",
+        "64",
+        "--configs",
+        "2",
+        "--quiet",
+    ]);
+    assert!(ok, "synth failed: {err}");
+    let (ok, _, err) = screwsplat(&[
+        "fit",
+        &p("ds"),
+        "--out",
+        &p("fit"),
+        "--init-ply",
+        &p("g.ply"),
+        "--iterations",
+        "20",
+        "--densify-until",
+        "0",
+        "--log-every",
+        "10",
+        "--quiet",
+    ]);
+    assert!(ok, "fit failed: {err}");
+    let log = std::fs::read_to_string(dir.path().join("fit/train_log.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    assert_eq!(first["gaussians"].as_u64(), Some(400), "{first}");
+    std::fs::write(
+        dir.path().join("bad.ply"),
+        b"ply\nformat ascii 1.0\nend_header\n",
+    )
+    .unwrap();
+    let (ok, _, err) = screwsplat(&[
+        "fit",
+        &p("ds"),
+        "--out",
+        &p("fit2"),
+        "--init-ply",
+        &p("bad.ply"),
+        "--quiet",
+    ]);
+    assert!(!ok && err.contains("cannot start from"), "{err}");
 }

@@ -218,6 +218,35 @@ impl<'a> Trainer<'a> {
         })
     }
 
+    /// Starts from `g` instead of the random Gaussians (fresh optimiser
+    /// state and densification statistics).
+    pub fn replace_gaussians(
+        &mut self,
+        g: screwsplat_model::PartGaussians,
+    ) -> Result<(), TrainError> {
+        let want_parts = self.model.screws.len() + 1;
+        let want_sh = self.model.gaussians.sh_coeffs;
+        if g.n_parts != want_parts || g.sh_coeffs != want_sh {
+            return Err(TrainError::Dataset(format!(
+                "the initial Gaussians have {} parts and {} SH coefficients per channel; \
+                 the model needs {want_parts} and {want_sh}",
+                g.n_parts, g.sh_coeffs
+            )));
+        }
+        if g.is_empty() {
+            return Err(TrainError::Dataset(
+                "the initial Gaussians are empty".into(),
+            ));
+        }
+        g.validate()
+            .map_err(|e| TrainError::Dataset(format!("the initial Gaussians: {e}")))?;
+        self.model.gaussians = g;
+        let lr = *self.optimizer.learning_rates();
+        self.optimizer = ModelOptimizer::new(&self.model, lr);
+        self.stats = DensifyStats::new(self.model.gaussians.len());
+        Ok(())
+    }
+
     /// The (configuration, frame) trained at `step`: a fresh permutation of
     /// all training images every epoch, as 3DGS's viewpoint stack.
     fn frame_at(&self, step: u64) -> (usize, usize) {

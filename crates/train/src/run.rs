@@ -29,6 +29,10 @@ pub struct FitOptions {
     pub dataset_path: String,
     /// Stop after this many steps in total (for tests of resuming).
     pub stop_after: Option<u64>,
+    /// Start from these Gaussians instead of the random initialisation (a
+    /// point cloud or a previous model); ignored on resume. Their part
+    /// count must be the model's (screws + 1).
+    pub init: Option<screwsplat_model::PartGaussians>,
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
@@ -74,6 +78,9 @@ pub fn fit(
         )));
     }
     let mut t = Trainer::new(dataset, config.clone())?;
+    if let (Some(g), false) = (&opts.init, opts.resume) {
+        t.replace_gaussians(g.clone())?;
+    }
     if opts.resume && p.checkpoint.exists() {
         let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
         let (opt, stats): (ModelOptimizer, DensifyStats) =

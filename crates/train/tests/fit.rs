@@ -44,6 +44,7 @@ fn opts(dir: &std::path::Path, resume: bool, stop_after: Option<u64>) -> FitOpti
         force: !resume,
         dataset_path: "memory".into(),
         stop_after,
+        init: None,
     }
 }
 

@@ -32,6 +32,7 @@ fn recognises(object: &str, kind: JointType) {
         force: true,
         dataset_path: object.into(),
         stop_after: None,
+        init: None,
     };
     let rep = fit(&ds, &opts, &mut |_| {}).unwrap();
     let gt = &ds.ground_truth.as_ref().unwrap().joints;
