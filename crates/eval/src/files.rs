@@ -29,6 +29,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         tempfile::NamedTempFile::new_in(dir).map_err(|e| io("cannot create a file beside", e))?;
     tmp.write_all(bytes).map_err(|e| io("cannot write", e))?;
     tmp.as_file().sync_all().map_err(|e| io("cannot sync", e))?;
+    // Temporary files are private (0600); a result file should be as
+    // readable as one written directly.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(|e| io("cannot set permissions of", e))?;
+    }
     tmp.persist(path)
         .map_err(|e| io("cannot rename into place", e.error))?;
     Ok(())
@@ -58,6 +67,13 @@ mod tests {
     fn replaces_and_leaves_no_temporary_file() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.txt");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            write_atomic(&p, b"x").unwrap();
+            let mode = std::fs::metadata(&p).unwrap().permissions().mode();
+            assert_eq!(mode & 0o777, 0o644);
+        }
         write_atomic(&p, b"first").unwrap();
         write_atomic(&p, b"second").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"second");
