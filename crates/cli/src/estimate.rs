@@ -2,7 +2,7 @@
 //! found by Bayesian optimisation of the rendering loss within the
 //! recovered limits, then refined by gradient descent through the renderer.
 
-use crate::plan::{load_run, write_atomic};
+use crate::run_files::{load_run, screw_values, search_bounds, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
 use screwsplat_manip::{BoOptions, minimize};
@@ -142,15 +142,9 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     for t in 0..take {
         let f = &conf.frames[t * n / take];
         views.cams.push(f.camera);
-        views.targets.push(
-            f.image
-                .pixels()
-                .flat_map(|p| {
-                    let al = p.0[3] as f32 / 255.0;
-                    (0..3).map(move |c| p.0[c] as f32 / 255.0 * al + (1.0 - al))
-                })
-                .collect(),
-        );
+        views
+            .targets
+            .push(screwsplat_eval::metrics::target_over_white(&f.image));
     }
     let obj = Objective {
         model: &model,
@@ -165,24 +159,10 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
             sh_degree: model.sh_degree,
         },
     };
-    // Search each recovered joint within its limits, widened by a tenth of
-    // the range so that a state just beyond the seen ones can be found.
-    let bounds: Vec<(f64, f64)> = report
-        .joints
-        .iter()
-        .map(|j| {
-            let pad = 0.1 * (j.limits[1] - j.limits[0]).max(1e-3);
-            (j.limits[0] - pad, j.limits[1] + pad)
-        })
-        .collect();
+    let bounds = search_bounds(&report.joints);
     let ns = model.screws.len();
-    let to_values = |x: &[f64]| {
-        let mut v = vec![0.0; ns];
-        for (j, xj) in report.joints.iter().zip(x) {
-            v[j.screw] = *xj;
-        }
-        v
-    };
+    let zeros = vec![0.0; ns];
+    let to_values = |x: &[f64]| screw_values(&report.joints, &zeros, x);
     let mut failure: Option<anyhow::Error> = None;
     let bo = minimize(
         |x| match obj.eval(&obj.angles(&to_values(x)), false) {
@@ -267,7 +247,7 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
             "views": views.cams.len(),
             "seconds": seconds,
         });
-        write_atomic(out, &serde_json::to_vec_pretty(&json)?)?;
+        write_file(out, &serde_json::to_vec_pretty(&json)?)?;
         println!("wrote {}", out.display());
     }
     Ok(())

@@ -1,6 +1,6 @@
 //! `render`, `eval` and `bench`: looking at and measuring fitted models.
 
-use crate::plan::write_atomic;
+use crate::run_files::{load_model_at, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
 use screwsplat_eval::{
@@ -9,7 +9,7 @@ use screwsplat_eval::{
 };
 use screwsplat_math::glam::DVec3;
 use screwsplat_math::{Camera, paper_rig};
-use screwsplat_model::{Model, load_model};
+use screwsplat_model::Model;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `render`.
@@ -80,16 +80,9 @@ fn screw_values(model: &Model, run: &Path, per_joint: &[f64]) -> Result<Vec<f64>
     Ok(values)
 }
 
-fn load(run: &Path) -> Result<Model> {
-    let p = run.join("model.ssm");
-    Ok(load_model(&p)
-        .with_context(|| format!("cannot load the model {}", p.display()))?
-        .0)
-}
-
 /// Runs `render`.
 pub fn render(a: &RenderArgs) -> Result<()> {
-    let model = load(&a.run)?;
+    let model = load_model_at(&a.run)?;
     let cam: Camera = match &a.look_from {
         Some(p) => {
             if p.len() != 3 || p.iter().any(|v| !v.is_finite()) {
@@ -183,7 +176,7 @@ pub struct EvalArgs {
 
 /// Evaluates one run and writes `metrics.json` and `metrics.md`.
 pub fn eval_run(run: &Path, gt: &Path, out: &Path, opts: &MetricsOptions) -> Result<Metrics> {
-    let model = load(run)?;
+    let model = load_model_at(run)?;
     let facts = read_report(&run.join("report.json"))?;
     let ds = read_dataset(gt)?;
     let m = evaluate(&model, &facts.joints, &ds, Some(&facts), opts)?;
@@ -193,7 +186,7 @@ pub fn eval_run(run: &Path, gt: &Path, out: &Path, opts: &MetricsOptions) -> Res
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "run".into());
     let md = format!("{}\n{}\n", table_header(), table_row(&name, &m));
-    write_atomic(&out.with_extension("md"), md.as_bytes())?;
+    write_file(&out.with_extension("md"), md.as_bytes())?;
     Ok(m)
 }
 
@@ -363,7 +356,7 @@ pub fn bench(a: &BenchArgs, quiet: bool) -> Result<()> {
             md.push('\n');
             rows.push(serde_json::json!({"object": name, "metrics": m}));
         }
-        write_atomic(&a.out.join("table.md"), md.as_bytes())?;
+        write_file(&a.out.join("table.md"), md.as_bytes())?;
         let json = serde_json::json!({
             "preset": a.train.preset,
             "iterations": a.train.resolved().iterations,
@@ -371,7 +364,7 @@ pub fn bench(a: &BenchArgs, quiet: bool) -> Result<()> {
             "height": a.height,
             "rows": rows,
         });
-        write_atomic(
+        write_file(
             &a.out.join("table.json"),
             &serde_json::to_vec_pretty(&json)?,
         )

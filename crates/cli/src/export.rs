@@ -1,5 +1,6 @@
 //! `export` and `summary`: a fitted model as URDF, 3DGS PLY and pictures.
 
+use crate::run_files::load_model_at;
 use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
 use screwsplat_eval::{MeshOptions, Selection, read_report};
@@ -7,7 +8,6 @@ use screwsplat_export::{
     SummaryOptions, UrdfOptions, part_meshes, write_model_ply, write_part_plys, write_summary,
     write_urdf,
 };
-use screwsplat_model::{Model, load_model};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `export`.
@@ -40,16 +40,9 @@ pub struct ExportArgs {
     pub mesh_height: u32,
 }
 
-fn load(run: &Path) -> Result<Model> {
-    let p = run.join("model.ssm");
-    Ok(load_model(&p)
-        .with_context(|| format!("cannot load the model {}", p.display()))?
-        .0)
-}
-
 /// Runs `export`.
 pub fn export(a: &ExportArgs) -> Result<()> {
-    let model = load(&a.run)?;
+    let model = load_model_at(&a.run)?;
     let facts = read_report(&a.run.join("report.json"))?;
     if let Some(dir) = &a.urdf {
         let meshes = part_meshes(
@@ -175,7 +168,7 @@ pub fn write_run_summary(
     dataset: Option<&screwsplat_data::Dataset>,
     out: &Path,
 ) -> Result<()> {
-    let model = load(run)?;
+    let model = load_model_at(run)?;
     let facts = read_report(&run.join("report.json"))?;
     let title = format!(
         "{}: {} joint(s)",

@@ -2,13 +2,11 @@
 //! CLIP loss over renders of the fitted model (the paper's directional
 //! CLIP loss, or the plain cosine similarity it compares against).
 
-use crate::plan::{load_run, write_atomic};
+use crate::run_files::{load_run, render_rgb, screw_values, search_bounds, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_clip::{ClipImage, ClipModel, DirectionalClipLoss, cosine_loss};
-use screwsplat_eval::{Pose, Selection, render_view};
 use screwsplat_manip::{BoOptions, minimize};
 use screwsplat_math::paper_rig;
-use screwsplat_model::Model;
 use std::path::PathBuf;
 
 /// Which CLIP loss to minimise.
@@ -128,10 +126,6 @@ pub fn choose(
     })
 }
 
-fn render_rgb(model: &Model, values: &[f64], cam: &screwsplat_math::Camera) -> Result<Vec<f32>> {
-    Ok(render_view(model, Pose::Values(values), Selection::Whole, cam, [1.0; 3])?.rgb)
-}
-
 /// Runs `goal`.
 pub fn goal(a: &GoalArgs) -> Result<()> {
     let (model, report) = load_run(&a.run)?;
@@ -173,21 +167,8 @@ pub fn goal(a: &GoalArgs) -> Result<()> {
         }
         None => (render_rgb(&model, &current_values, &cam)?, 320, 240),
     };
-    let bounds: Vec<(f64, f64)> = report
-        .joints
-        .iter()
-        .map(|j| {
-            let pad = 0.1 * (j.limits[1] - j.limits[0]).max(1e-3);
-            (j.limits[0] - pad, j.limits[1] + pad)
-        })
-        .collect();
-    let to_values = |x: &[f64]| {
-        let mut v = current_values.clone();
-        for (j, xj) in report.joints.iter().zip(x) {
-            v[j.screw] = *xj;
-        }
-        v
-    };
+    let bounds = search_bounds(&report.joints);
+    let to_values = |x: &[f64]| screw_values(&report.joints, &current_values, x);
     let render = |x: &[f64]| -> Result<(Vec<f32>, usize, usize)> {
         Ok((render_rgb(&model, &to_values(x), &cam)?, 320, 240))
     };
@@ -227,7 +208,7 @@ pub fn goal(a: &GoalArgs) -> Result<()> {
     side.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .context("cannot encode the picture")?;
     let png_path = a.out.with_extension("png");
-    write_atomic(&png_path, &png)?;
+    write_file(&png_path, &png)?;
     let json = serde_json::json!({
         "prompt": a.prompt,
         "current_text": a.current_text,
@@ -238,7 +219,7 @@ pub fn goal(a: &GoalArgs) -> Result<()> {
         "evaluations": res.evaluations,
         "camera": a.camera,
     });
-    write_atomic(&a.out, &serde_json::to_vec_pretty(&json)?)?;
+    write_file(&a.out, &serde_json::to_vec_pretty(&json)?)?;
     for (i, (j, v)) in report.joints.iter().zip(&res.values).enumerate() {
         println!("joint {i} ({}): {v:.4}", j.kind);
     }

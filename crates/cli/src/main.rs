@@ -16,6 +16,7 @@ mod evaluate;
 mod export;
 mod goal;
 mod plan;
+mod run_files;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
 /// splats) from RGB images of an object in a few joint configurations.

@@ -1,14 +1,12 @@
 //! `screwsplat plan`: a gripper trajectory that moves one recovered joint.
 
+use crate::run_files::{load_run, render_rgb, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_manip::{Panda, TrajectoryOptions, affordance, trajectory};
 use screwsplat_math::glam::{DMat3, DVec3};
-use screwsplat_math::{Camera, Rigid, ScrewKind, paper_rig};
-use screwsplat_model::{JointAngles, Model, ReplicateOptions, load_model, replicate};
-use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
-use screwsplat_train::RunReport;
+use screwsplat_math::{Rigid, ScrewKind, paper_rig};
 use screwsplat_viz::Canvas;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Arguments of `plan`.
 #[derive(clap::Args)]
@@ -56,53 +54,6 @@ pub fn parse_base_pose(s: &str) -> Result<Rigid> {
         DMat3::from_rotation_z(yaw),
         DVec3::new(v[0], v[1], v[2]),
     ))
-}
-
-/// Loads a run's model and report.
-pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
-    let mp = run.join("model.ssm");
-    let (model, _) =
-        load_model(&mp).with_context(|| format!("cannot load the model {}", mp.display()))?;
-    let rp = run.join("report.json");
-    let text =
-        std::fs::read_to_string(&rp).with_context(|| format!("cannot read {}", rp.display()))?;
-    let report: RunReport =
-        serde_json::from_str(&text).with_context(|| format!("{} is not a report", rp.display()))?;
-    for j in &report.joints {
-        if j.screw >= model.screws.len() {
-            bail!(
-                "{} names screw {} but the model has {}",
-                rp.display(),
-                j.screw,
-                model.screws.len()
-            );
-        }
-    }
-    Ok((model, report))
-}
-
-/// Renders `model` with screw values `values` (one per screw) from `cam`.
-pub fn render_at(model: &Model, values: &[f64], cam: &Camera) -> Result<Vec<f32>> {
-    let kinds = model.screws.kinds();
-    let mut angles = JointAngles::new(1, &kinds);
-    for (j, v) in values.iter().enumerate() {
-        angles.set_angle(0, j, *v);
-    }
-    let opts = ReplicateOptions {
-        active_gamma: 0.1,
-        min_alpha: 1.0 / 255.0,
-        sh_degree: model.sh_degree,
-    };
-    let (g, _, _) = replicate(&model.gaussians, &model.screws, &angles, 0, &opts);
-    let cfg = RasterConfig {
-        background: [1.0; 3],
-        ..RasterConfig::default()
-    };
-    Ok(CpuBackend
-        .forward(&g, cam, &cfg)
-        .map_err(|e| anyhow::anyhow!("rendering failed: {e}"))?
-        .images
-        .rgb)
 }
 
 /// Runs `plan`.
@@ -153,7 +104,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         "waypoints": traj.waypoints,
     });
     let bytes = serde_json::to_vec_pretty(&json)?;
-    write_atomic(&a.out, &bytes)?;
+    write_file(&a.out, &bytes)?;
 
     // The path over a render at the start value.
     let rig = paper_rig(320, 240);
@@ -162,7 +113,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
     };
     let mut values = vec![0.0; model.screws.len()];
     values[j] = a.from;
-    let rgb = render_at(&model, &values, cam)?;
+    let rgb = render_rgb(&model, &values, cam)?;
     let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
     let mut canvas = Canvas::new(w, h, [255, 255, 255, 255]);
     for (p, px) in rgb.chunks_exact(3).enumerate() {
@@ -207,7 +158,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         .image
         .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
         .context("cannot encode the picture")?;
-    write_atomic(&png_path, &png)?;
+    write_file(&png_path, &png)?;
     println!(
         "planned {} waypoints for joint {} ({}) from {} to {}; largest robot joint step {:.3} rad",
         traj.waypoints.len(),
@@ -226,14 +177,4 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         png_path.display()
     );
     Ok(())
-}
-
-/// Writes `bytes` to `path` through a temporary sibling and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
-    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
 }

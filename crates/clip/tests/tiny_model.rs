@@ -10,39 +10,11 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Tensor};
 use image::{Rgb, RgbImage};
+use screwsplat_clip::testing::tiny_config;
 use screwsplat_clip::{
-    Activation, ClipConfig, ClipError, ClipImage, ClipModel, ClipTextConfig, ClipVisionConfig,
-    DirectionalClipLoss, VOCAB_SIZE, cosine_loss, directional_loss, expected_tensors,
+    ClipConfig, ClipError, ClipImage, ClipModel, DirectionalClipLoss, cosine_loss,
+    directional_loss, expected_tensors,
 };
-
-fn tiny_config() -> ClipConfig {
-    ClipConfig {
-        text_config: ClipTextConfig {
-            vocab_size: VOCAB_SIZE,
-            embed_dim: 32,
-            activation: Activation::QuickGelu,
-            intermediate_size: 64,
-            max_position_embeddings: 16,
-            pad_with: None,
-            num_hidden_layers: 2,
-            num_attention_heads: 2,
-            projection_dim: 16,
-        },
-        vision_config: ClipVisionConfig {
-            embed_dim: 32,
-            activation: Activation::QuickGelu,
-            intermediate_size: 64,
-            num_hidden_layers: 2,
-            num_attention_heads: 2,
-            projection_dim: 16,
-            num_channels: 3,
-            image_size: 32,
-            patch_size: 8,
-        },
-        logit_scale_init_value: 2.6592,
-        image_size: 32,
-    }
-}
 
 /// SplitMix64, so the weights are the same on every run and platform.
 struct SplitMix(u64);
