@@ -109,10 +109,16 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
     pub fold_views: usize,
     /// Multiplier on the learning rates of joint angles, screws and
-    /// confidences (default 1, the official rates). Shorter schedules leave
-    /// angles less room to travel and confidences less time to fall.
+    /// confidences (default 1, the official rates).
     #[arg(long, help_heading = "Schedule")]
     pub motion_lr_scale: Option<f32>,
+    /// A further multiplier on the joint-angle learning rate alone (default:
+    /// 1 for paper, 2 for fast). The fast schedule puts re-initialisations
+    /// 3.75 times closer, and a door that swings through 80 degrees needs its
+    /// angles to travel that far between two of them; raising the screw and
+    /// confidence rates as well splits a laptop lid over several screws.
+    #[arg(long, help_heading = "Schedule")]
+    pub angle_lr_scale: Option<f32>,
     /// Write a checkpoint every this many steps.
     #[arg(long, default_value_t = 500, help_heading = "Output")]
     pub checkpoint_every: u64,
@@ -150,6 +156,7 @@ impl Default for TrainConfig {
             fold_tolerance: 0.15,
             fold_views: 12,
             motion_lr_scale: None,
+            angle_lr_scale: None,
             checkpoint_every: 500,
             log_every: 50,
         }
@@ -183,11 +190,16 @@ pub struct Schedule {
 }
 
 impl TrainConfig {
-    /// The learning-rate multiplier for motion parameters of this preset.
+    /// The learning-rate multiplier for motion parameters.
     pub fn motion_lr_scale(&self) -> f32 {
-        self.motion_lr_scale.unwrap_or(match self.preset {
+        self.motion_lr_scale.unwrap_or(1.0)
+    }
+
+    /// The extra learning-rate multiplier for joint angles of this preset.
+    pub fn angle_lr_scale(&self) -> f32 {
+        self.angle_lr_scale.unwrap_or(match self.preset {
             Preset::Paper => 1.0,
-            Preset::Fast => 1.0,
+            Preset::Fast => 2.0,
         })
     }
 
@@ -233,5 +245,11 @@ mod tests {
         assert_eq!(f.reinit_at, vec![150, 450, 750, 1050]);
         assert_eq!(f.densify_every, 10);
         assert_eq!(f.screw_prune_at, 2000);
+        assert_eq!((c.motion_lr_scale(), c.angle_lr_scale()), (1.0, 2.0));
+        c.angle_lr_scale = Some(1.0);
+        assert_eq!(c.angle_lr_scale(), 1.0);
+        c.preset = Preset::Paper;
+        c.angle_lr_scale = None;
+        assert_eq!((c.motion_lr_scale(), c.angle_lr_scale()), (1.0, 1.0));
     }
 }

@@ -185,7 +185,7 @@ impl<'a> Trainer<'a> {
         let lr = LearningRates {
             spatial_scale: config.scene_extent,
             means_max_steps: schedule.iterations,
-            angles: base.angles * f,
+            angles: base.angles * f * config.angle_lr_scale(),
             screw: base.screw * f,
             gamma: base.gamma * f,
             ..base
@@ -497,6 +497,14 @@ impl<'a> Trainer<'a> {
     /// A log record averaging the steps since the previous one.
     pub fn take_record(&mut self, started: &Instant, steps_per_second: f32) -> LogRecord {
         let n = self.window.steps.max(1) as f64;
+        let ns = self.model.screws.len();
+        let mut part_gaussians = vec![0usize; ns];
+        for i in 0..self.model.gaussians.len() {
+            let p = self.model.dominant_part(i);
+            if p > 0 {
+                part_gaussians[p - 1] += 1;
+            }
+        }
         let rec = LogRecord {
             step: self.step,
             loss: (self.window.loss / n) as f32,
@@ -517,6 +525,11 @@ impl<'a> Trainer<'a> {
                     ScrewKind::Prismatic => "prismatic".to_string(),
                 })
                 .collect(),
+            angle_ranges: (0..ns).map(|j| self.model.angle_range(j) as f32).collect(),
+            axes: (0..ns)
+                .map(|j| self.model.screws.screw(j).direction().as_vec3().to_array())
+                .collect(),
+            part_gaussians,
             seconds: started.elapsed().as_secs_f64(),
             phase: phase(&self.schedule, self.step).to_string(),
             steps_per_second,

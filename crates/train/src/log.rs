@@ -37,6 +37,17 @@ pub struct LogRecord {
     pub confidences: Vec<f32>,
     /// Kind of every screw, `"revolute"` or `"prismatic"`.
     pub screw_kinds: Vec<String>,
+    /// Range (max - min over configurations) of every screw's joint value:
+    /// radians for revolute screws, scene units for prismatic ones.
+    #[serde(default, deserialize_with = "f32s_or_nan")]
+    pub angle_ranges: Vec<f32>,
+    /// Unit axis direction of every screw.
+    #[serde(default)]
+    pub axes: Vec<[f32; 3]>,
+    /// Gaussians whose most probable part is each screw (the base not
+    /// counted).
+    #[serde(default)]
+    pub part_gaussians: Vec<usize>,
     /// Wall-clock seconds of training so far, over all resumed runs.
     #[serde(deserialize_with = "f64_or_nan")]
     pub seconds: f64,
@@ -306,6 +317,9 @@ mod tests {
             screw_kinds: (0..n_screws)
                 .map(|j| if j % 2 == 0 { "revolute" } else { "prismatic" }.to_string())
                 .collect(),
+            angle_ranges: vec![0.1; n_screws],
+            axes: vec![[0.0, 0.0, 1.0]; n_screws],
+            part_gaussians: vec![10; n_screws],
             seconds: step as f64 * 0.05,
             phase: if step < 1000 { "warmup" } else { "fine-tune" }.into(),
             steps_per_second: 20.0,
@@ -387,6 +401,22 @@ mod tests {
         std::fs::write(&path, "{\"step\": 1}\n").unwrap();
         assert!(read_log(&path).unwrap_err().contains("line 1"));
         assert!(read_log(&dir.path().join("missing.jsonl")).is_err());
+    }
+
+    #[test]
+    fn logs_without_screw_diagnostics_still_load() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("train_log.jsonl");
+        let mut v = serde_json::to_value(record(10, 2)).unwrap();
+        for key in ["angle_ranges", "axes", "part_gaussians"] {
+            v.as_object_mut().unwrap().remove(key).unwrap();
+        }
+        std::fs::write(&path, format!("{v}\n")).unwrap();
+        let back = read_log(&path).unwrap();
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].confidences, record(10, 2).confidences);
+        assert!(back[0].angle_ranges.is_empty() && back[0].axes.is_empty());
+        assert!(back[0].part_gaussians.is_empty());
     }
 
     #[test]
