@@ -171,7 +171,8 @@ impl Model {
     /// range is `<= min_range_revolute` / `min_range_prismatic` are dropped
     /// and their Gaussians moved to the base at that screw's angle in the
     /// first configuration (any one of them would do: the range is tiny).
-    /// Part logits are rebuilt for the kept screws.
+    /// Part logits are rebuilt for the kept screws, and opacities scaled so
+    /// that every copy still rendered keeps its effective opacity.
     pub fn prune_screws(
         &mut self,
         min_gamma: f32,
@@ -216,37 +217,43 @@ impl Model {
         }
         report.removed_gaussians = keep.iter().filter(|k| !**k).count();
         report.kept_gaussians = keep.clone();
-        // Rebuild Gaussians with part logits over the kept screws only.
+        // Rebuild Gaussians with part logits over the kept screws only. The
+        // opacity drops by the share of every dropped column, so each copy
+        // that is still rendered keeps exactly its effective opacity: plain
+        // renormalisation would brighten the base and kept-screw copies of
+        // Gaussians whose probabilities were spread over static screws.
         let n_parts = report.kept.len() + 1;
         let g = &self.gaussians;
         let mut out = PartGaussians::empty(g.sh_coeffs, n_parts);
         let stride = g.sh_coeffs * 3;
         for i in (0..n).filter(|&i| keep[i]) {
             let old = g.logits(i);
+            let mx = old.iter().fold(f32::MIN, |a, &b| a.max(b)) as f64;
+            let e: Vec<f64> = old.iter().map(|&l| (l as f64 - mx).exp()).collect();
+            let total: f64 = e.iter().sum();
             let mut logits = vec![0.0f32; n_parts];
             logits[0] = old[0];
+            let mut share = e[0];
             for (nj, &oj) in report.kept.iter().enumerate() {
                 logits[nj + 1] = old[oj + 1];
+                share += e[oj + 1];
             }
             let p = self.dominant_part(i);
-            let mut opacity_logit = g.opacity_logits[i];
             if p > 0 && fate[p - 1] == 2 {
-                // The dropped part's share joins the base; its confidence is
-                // folded into the opacity so the Gaussian looks the same.
+                // The dropped part's copy becomes the base copy, weighted
+                // by that screw's confidence as it was rendered.
                 let gamma = self.screws.items[p - 1].gamma() as f64;
-                let (a, b) = (old[0] as f64, old[p] as f64);
-                let mx = a.max(b);
-                let (ea, eb) = ((a - mx).exp(), (b - mx).exp());
-                logits[0] = (mx + (ea + eb).ln()) as f32;
-                let sigma = 1.0 / (1.0 + (-(opacity_logit as f64)).exp());
-                let s = (sigma * (ea + eb * gamma) / (ea + eb)).clamp(1e-7, 1.0 - 1e-7);
-                opacity_logit = (s / (1.0 - s)).ln() as f32;
+                let w = e[0] + e[p] * gamma;
+                logits[0] = (mx + w.ln()) as f32;
+                share += e[p] * gamma;
             }
+            let sigma = 1.0 / (1.0 + (-(g.opacity_logits[i] as f64)).exp());
+            let s = (sigma * share / total).clamp(1e-7, 1.0 - 1e-7);
             out.push(
                 g.means[i],
                 g.quats[i],
                 g.log_scales[i],
-                opacity_logit,
+                (s / (1.0 - s)).ln() as f32,
                 &g.sh[i * stride..(i + 1) * stride],
                 &logits,
             );
@@ -505,6 +512,39 @@ mod tests {
         assert_eq!(m.gaussians.len(), 300);
         let d = max_diff(&before, &render(&m, 0));
         assert!(d < 2e-3, "render changed by {d}");
+    }
+
+    #[test]
+    fn pruning_keeps_the_rendered_opacity_of_every_kept_copy() {
+        let mut m = one_hot_model();
+        mix_parts(&mut m);
+        for k in 0..3 {
+            m.angles.set_angle(k, 1, 0.07);
+        }
+        let before = m.clone();
+        let rep = m.prune_screws(0.1, 0.1, 0.03);
+        assert_eq!(
+            (rep.kept.clone(), rep.static_range.clone()),
+            (vec![0], vec![1])
+        );
+        let g1 = before.screws.gamma(0);
+        let mut checked = 0;
+        for i in 0..m.gaussians.len() {
+            if before.dominant_part(i) == 2 {
+                continue;
+            }
+            let (p0, p1) = (before.gaussians.part_probs(i), m.gaussians.part_probs(i));
+            let (s0, s1) = (before.gaussians.opacity(i), m.gaussians.opacity(i));
+            // Base copy and the revolute screw's copy, as rendered.
+            for (a, b) in [(s0 * p0[0], s1 * p1[0]), (s0 * p0[1] * g1, s1 * p1[1] * g1)] {
+                assert!(
+                    (a - b).abs() < 1e-5 * a.max(1e-3),
+                    "Gaussian {i}: {a} vs {b}"
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked > 150);
     }
 
     #[test]
