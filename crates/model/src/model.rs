@@ -2,7 +2,7 @@
 //! re-posing to a reference configuration (periodic re-initialisation) and
 //! screw pruning.
 
-use crate::params::{JointAngles, PartGaussians, Screws};
+use crate::params::{JointAngles, PartGaussians, Screws, sigmoid};
 use glam::{DQuat, DVec3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -247,13 +247,11 @@ impl Model {
                 logits[0] = (mx + w.ln()) as f32;
                 share += e[p] * gamma;
             }
-            let sigma = 1.0 / (1.0 + (-(g.opacity_logits[i] as f64)).exp());
-            let s = (sigma * share / total).clamp(1e-7, 1.0 - 1e-7);
             out.push(
                 g.means[i],
                 g.quats[i],
                 g.log_scales[i],
-                (s / (1.0 - s)).ln() as f32,
+                scaled_opacity_logit(g.opacity_logits[i], share, total),
                 &g.sh[i * stride..(i + 1) * stride],
                 &logits,
             );
@@ -274,6 +272,13 @@ impl Model {
         self.gaussians = out;
         report
     }
+}
+
+/// The opacity logit whose opacity is `num / den` times that of `logit`,
+/// kept just inside (0, 1) so the logit stays finite.
+fn scaled_opacity_logit(logit: f32, num: f64, den: f64) -> f32 {
+    let s = (sigmoid(logit as f64) * num / den).clamp(1e-7, 1.0 - 1e-7);
+    (s / (1.0 - s)).ln() as f32
 }
 
 impl Model {
@@ -370,9 +375,7 @@ impl Model {
                 // column is gone, render exactly as before.
                 let probs = self.gaussians.part_probs(i);
                 let ol = &mut self.gaussians.opacity_logits[i];
-                let sigma = 1.0 / (1.0 + (-(*ol as f64)).exp());
-                let s = (sigma * (1.0 - probs[p] as f64)).clamp(1e-7, 1.0 - 1e-7);
-                *ol = (s / (1.0 - s)).ln() as f32;
+                *ol = scaled_opacity_logit(*ol, 1.0 - probs[p] as f64, 1.0);
                 continue;
             }
             move_gaussian(&mut self.gaussians, i, &motion);
@@ -382,10 +385,7 @@ impl Model {
             let (ea, eb) = ((a - mx).exp(), (b - mx).exp());
             l[t_part] = (mx + (ea + eb).ln()) as f32;
             let ol = &mut self.gaussians.opacity_logits[i];
-            let sigma = 1.0 / (1.0 + (-(*ol as f64)).exp());
-            let s = (sigma * (ea * gamma_t + eb * gamma_p) / ((ea + eb) * gamma_t))
-                .clamp(1e-7, 1.0 - 1e-7);
-            *ol = (s / (1.0 - s)).ln() as f32;
+            *ol = scaled_opacity_logit(*ol, ea * gamma_t + eb * gamma_p, (ea + eb) * gamma_t);
         }
         // Drop the column of part `p` and the screw itself.
         let old = std::mem::take(&mut self.gaussians.part_logits);
@@ -527,24 +527,9 @@ mod tests {
             (rep.kept.clone(), rep.static_range.clone()),
             (vec![0], vec![1])
         );
+        // Base copy and the revolute screw's copy, as rendered.
         let g1 = before.screws.gamma(0);
-        let mut checked = 0;
-        for i in 0..m.gaussians.len() {
-            if before.dominant_part(i) == 2 {
-                continue;
-            }
-            let (p0, p1) = (before.gaussians.part_probs(i), m.gaussians.part_probs(i));
-            let (s0, s1) = (before.gaussians.opacity(i), m.gaussians.opacity(i));
-            // Base copy and the revolute screw's copy, as rendered.
-            for (a, b) in [(s0 * p0[0], s1 * p1[0]), (s0 * p0[1] * g1, s1 * p1[1] * g1)] {
-                assert!(
-                    (a - b).abs() < 1e-5 * a.max(1e-3),
-                    "Gaussian {i}: {a} vs {b}"
-                );
-            }
-            checked += 1;
-        }
-        assert!(checked > 150);
+        assert!(copies_kept(&before, &m, 2, &[(0, 0, 1.0), (1, 1, g1)]) > 150);
     }
 
     #[test]
@@ -615,6 +600,37 @@ mod tests {
         ));
     }
 
+    /// Checks, for every Gaussian whose dominant part in `before` is not
+    /// `skip`, that opacity x share x `w` of part `q0` before equals that of
+    /// part `q1` after, for each `(q0, q1, w)`; returns how many it checked.
+    fn copies_kept(
+        before: &Model,
+        after: &Model,
+        skip: usize,
+        parts: &[(usize, usize, f32)],
+    ) -> usize {
+        let mut checked = 0;
+        for i in 0..after.gaussians.len() {
+            if before.dominant_part(i) == skip {
+                continue;
+            }
+            let (p0, p1) = (
+                before.gaussians.part_probs(i),
+                after.gaussians.part_probs(i),
+            );
+            let (s0, s1) = (before.gaussians.opacity(i), after.gaussians.opacity(i));
+            for &(q0, q1, w) in parts {
+                let (a, b) = (s0 * p0[q0] * w, s1 * p1[q1] * w);
+                assert!(
+                    (a - b).abs() < 1e-5 * a.max(1e-3),
+                    "Gaussian {i}: {a} vs {b}"
+                );
+            }
+            checked += 1;
+        }
+        checked
+    }
+
     /// Gives some Gaussians mixed part probabilities.
     fn mix_parts(m: &mut Model) {
         for i in (0..m.gaussians.len()).step_by(4) {
@@ -629,23 +645,7 @@ mod tests {
         mix_parts(&mut m);
         let before = m.clone();
         assert!(m.fold_screw(1, FoldTarget::Base { config: 0 }));
-        let mut checked = 0;
-        for i in 0..m.gaussians.len() {
-            if before.dominant_part(i) == 2 {
-                continue;
-            }
-            let (p0, p1) = (before.gaussians.part_probs(i), m.gaussians.part_probs(i));
-            let (s0, s1) = (before.gaussians.opacity(i), m.gaussians.opacity(i));
-            for (q0, q1) in [(0, 0), (1, 1)] {
-                let (a, b) = (s0 * p0[q0], s1 * p1[q1]);
-                assert!(
-                    (a - b).abs() < 1e-5 * a.max(1e-3),
-                    "Gaussian {i}: {a} vs {b}"
-                );
-            }
-            checked += 1;
-        }
-        assert!(checked > 150);
+        assert!(copies_kept(&before, &m, 2, &[(0, 0, 1.0), (1, 1, 1.0)]) > 150);
     }
 
     #[test]
