@@ -1,7 +1,8 @@
 //! Datasets of articulated objects: the one in-memory type ([`Dataset`]),
 //! readers for our layout, the official ScrewSplat layout, PARIS and single
 //! nerfstudio / Blender configurations, an atomic writer of our layout, and
-//! validation. Each format converts into [`Dataset`] at the edge, so nothing
+//! validation, and variants of a dataset (fewer configurations, fewer
+//! views). Each format converts into [`Dataset`] at the edge, so nothing
 //! downstream knows where the data came from.
 
 #![warn(missing_docs)]
@@ -16,6 +17,7 @@ pub mod paris;
 pub mod ply;
 pub mod screwsplat;
 mod validate;
+pub mod variant;
 
 pub use dataset::*;
 pub use error::DataError;
@@ -24,6 +26,7 @@ pub use official::{read_official, read_official_single};
 pub use paris::read_paris;
 pub use screwsplat::{WriteMeta, read_screwsplat, read_screwsplat_with_meta, write_dataset};
 pub use validate::validate;
+pub use variant::Variant;
 
 use std::fmt::Write as _;
 use std::path::Path;

@@ -183,6 +183,7 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
             }
         }
     }
+    lend_eval_samples(&configurations, &eval, &mut samples);
     let ground_truth =
         (!joints.is_empty() || !samples.is_empty()).then_some(GroundTruth { joints, samples });
     let ds = Dataset {
@@ -206,6 +207,54 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
         },
     )?;
     Ok(ds)
+}
+
+/// The official layout stores the surface samples of the training
+/// configurations in their eval copies (`eval/<k>.0`, with the same joint
+/// values), not in `train/<k>`. Each training configuration without samples
+/// of its own gets those of the eval configuration with the same values
+/// (or, without values, the one named `<k>.0`), under its own name.
+fn lend_eval_samples(
+    train: &[Configuration],
+    eval: &[Configuration],
+    samples: &mut Vec<SurfaceSamples>,
+) {
+    let same = |a: &Option<Vec<f64>>, b: &Option<Vec<f64>>| match (a, b) {
+        (Some(a), Some(b)) => {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .all(|(x, y)| (x - y).abs() <= crate::SAME_VALUE_TOLERANCE)
+        }
+        _ => false,
+    };
+    let mut lent = Vec::new();
+    for (k, c) in train.iter().enumerate() {
+        if samples.iter().any(|s| s.config == c.name) {
+            continue;
+        }
+        let copy = eval
+            .iter()
+            .find(|e| same(&e.values, &c.values))
+            .or_else(|| {
+                eval.iter().find(|e| {
+                    let last = e.name.rsplit('/').next().unwrap_or(&e.name);
+                    last.parse::<f64>() == Ok(k as f64)
+                })
+            });
+        if let Some(e) = copy {
+            lent.extend(
+                samples
+                    .iter()
+                    .filter(|s| s.config == e.name)
+                    .map(|s| SurfaceSamples {
+                        config: c.name.clone(),
+                        ..s.clone()
+                    }),
+            );
+        }
+    }
+    samples.extend(lent);
 }
 
 /// Reads one official configuration folder (holding `intrinsic.npy`) as a

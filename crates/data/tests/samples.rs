@@ -64,9 +64,11 @@ fn reads_the_official_sample() {
     let unseen: Vec<&str> = ds.unseen_eval().iter().map(|c| c.name.as_str()).collect();
     assert_eq!(unseen, ["eval/0.5", "eval/1.5", "eval/2.5", "eval/3.5"]);
 
-    assert_eq!(gt.samples.len(), 27);
+    // 27 sets in the nine eval folders, and the five training
+    // configurations' copies of those in eval/<k>.0 (same joint values).
+    assert_eq!(gt.samples.len(), 27 + 15);
     for s in &gt.samples {
-        assert!(s.config.starts_with("eval/"));
+        assert!(s.config.starts_with("eval/") || s.config.starts_with("train/"));
         assert_eq!(s.points.len(), 2048);
         let expect = if s.part == "movable_1" { Some(0) } else { None };
         assert_eq!(s.joint, expect, "{}", s.part);
@@ -78,6 +80,20 @@ fn reads_the_official_sample() {
         .map(|s| s.part.as_str())
         .collect();
     assert_eq!(parts, ["movable_1", "static", "whole"]);
+    for k in 0..5 {
+        let train = format!("train/{k}");
+        let copy = format!("eval/{k}.0");
+        for part in ["movable_1", "static", "whole"] {
+            let find = |c: &str| {
+                gt.samples
+                    .iter()
+                    .find(|s| s.config == c && s.part == part)
+                    .map(|s| &s.points)
+            };
+            assert!(find(&train).is_some(), "{train} {part}");
+            assert_eq!(find(&train), find(&copy), "{train} {part}");
+        }
+    }
 
     let text = summary(&ds);
     println!("{text}");

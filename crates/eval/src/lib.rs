@@ -32,8 +32,8 @@ pub use files::write_atomic;
 pub use mesh::{MeshOptions, PartMesh, mesh_gaussians, mesh_model, mesh_parts};
 pub use metrics::{
     AppearanceMetrics, ConfigAppearance, ConfigGeometry, FitFacts, GeometryMetrics, JointMetrics,
-    Metrics, MetricsOptions, MotionMetrics, evaluate, read_metrics, table_header, table_row,
-    write_metrics,
+    Metrics, MetricsOptions, MotionMetrics, evaluate, read_metrics, recognition_header,
+    recognition_row, structure_correct, table_header, table_row, write_metrics,
 };
 pub use motion::{
     JointComparison, JointLine, JointMatch, axis_angle_deg, compare_joints, hungarian,

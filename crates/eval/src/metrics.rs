@@ -831,6 +831,83 @@ pub fn table_row(name: &str, m: &Metrics) -> String {
     format!("| {} |", cells.join(" | "))
 }
 
+/// Header of the recognition table [`recognition_row`] fills.
+pub fn recognition_header() -> String {
+    "| Object | Variant | Seed | Joints (truth) | Types | Axis error (deg) | Position error (mm) | Value error | Fit time |\n\
+     |---|---|---:|---|---|---|---|---|---:|"
+        .into()
+}
+
+/// One Markdown row of the recognition table: how many joints were found
+/// against the truth (extras and failures named), whether every matched
+/// type is right, and per ground-truth joint (in order, `/`-separated) the
+/// axis angle error, the revolute position error and the largest joint
+/// value error (degrees or millimetres); `-` where a number does not apply
+/// and `x` for a joint that was not recovered.
+pub fn recognition_row(object: &str, variant: &str, seed: u64, m: &Metrics) -> String {
+    let mo = &m.motion;
+    let mut count = format!("{} ({})", mo.recovered_joints, mo.truth_joints);
+    if !mo.count_correct {
+        count = format!("**{count}**");
+    }
+    let wrong: Vec<String> = mo
+        .joints
+        .iter()
+        .filter(|j| j.recovered.is_some() && !j.type_correct)
+        .map(|j| j.name.clone())
+        .collect();
+    let types = if mo.failures > 0 {
+        format!("**{} not found**", mo.failures)
+    } else if wrong.is_empty() {
+        "right".to_string()
+    } else {
+        format!("**wrong: {}**", wrong.join(", "))
+    };
+    let per = |f: &dyn Fn(&JointMetrics) -> Option<String>| {
+        mo.joints
+            .iter()
+            .map(|j| {
+                if j.recovered.is_none() {
+                    "x".to_string()
+                } else {
+                    f(j).unwrap_or_else(|| "-".into())
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    let axis = per(&|j| j.angle_error_deg.map(|v| format!("{v:.3}")));
+    let pos = per(&|j| j.position_error_mm.map(|v| format!("{v:.2}")));
+    let value = per(&|j| {
+        j.value_error_deg
+            .map(|v| format!("{v:.2} deg"))
+            .or_else(|| j.value_error_mm.map(|v| format!("{v:.2} mm")))
+    });
+    let time = m
+        .fit
+        .seconds
+        .filter(|s| s.is_finite())
+        .map_or("-".into(), |s| format!("{:.1} min", s / 60.0));
+    let cells = [
+        object.replace('|', "\\|"),
+        variant.replace('|', "\\|"),
+        seed.to_string(),
+        count,
+        types,
+        axis,
+        pos,
+        value,
+        time,
+    ];
+    format!("| {} |", cells.join(" | "))
+}
+
+/// Whether a fit recovered exactly the true joints, each of the right type.
+pub fn structure_correct(m: &Metrics) -> bool {
+    let mo = &m.motion;
+    mo.count_correct && mo.failures == 0 && mo.joints.iter().all(|j| j.type_correct)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,11 +1,14 @@
-//! The model file format (`.ssm`), version 2: [`save_model`] documents
+//! The model file format (`.ssm`), version 3: [`save_model`] documents
 //! the layout, [`load_model`] reads it back.
 //!
 //! Version 1 stored each screw as a normalised `(w, v)`; version 2 stores
 //! the raw direction and point the optimiser works on
-//! ([`crate::ScrewPrimitive`]). Version 1 files are rejected rather than
-//! converted: a normalised `(w, v)` does not say which raw parameters (and
-//! so which optimiser trajectory) it came from.
+//! ([`crate::ScrewPrimitive`]); version 3 adds the map from raw joint
+//! parameters to joint values (`angles.map`, see [`crate::AngleMap`]).
+//! Version 2 files are read with the map they were written with, the
+//! official sigmoid. Version 1 files are rejected rather than converted: a
+//! normalised `(w, v)` does not say which raw parameters (and so which
+//! optimiser trajectory) it came from.
 
 use crate::error::ModelError;
 use crate::model::Model;
@@ -19,7 +22,11 @@ use std::path::{Path, PathBuf};
 pub const MODEL_MAGIC: &[u8; 16] = b"SCREWSPLAT-MODEL";
 
 /// The model format version this build writes and the newest it reads.
-pub const MODEL_FORMAT_VERSION: u32 = 2;
+pub const MODEL_FORMAT_VERSION: u32 = 3;
+
+/// The oldest version this build reads (its joint values use the official
+/// sigmoid map).
+const OLDEST_READ_VERSION: u32 = 2;
 
 const FORMAT_NAME: &str = "screwsplat-model";
 /// Magic, version and header length.
@@ -168,7 +175,7 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// | bytes | content |
 /// |---|---|
 /// | 16 | magic `SCREWSPLAT-MODEL` |
-/// | 4 | `u32` format version (2) |
+/// | 4 | `u32` format version (3) |
 /// | 8 | `u64` header length `L` |
 /// | `L` | UTF-8 JSON header |
 /// | rest | the tensors below, back to back, nothing after them |
@@ -187,7 +194,7 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// | `screw_axes` | f64 | `[s][6]` (raw `dir` then `point` of each screw) |
 ///
 /// The header is an object with `"format": "screwsplat-model"`,
-/// `"version": 2`, the counts `n_gaussians`, `sh_coeffs` and `n_parts`,
+/// `"version": 3`, the counts `n_gaussians`, `sh_coeffs` and `n_parts`,
 /// `sh_degree`, `screws` and `angles` (the serde forms of [`Screws`] and
 /// [`JointAngles`]), `arrays` (the table above as `{name, dtype, shape}`
 /// objects, for readers in other languages) and `extra`, any JSON the caller
@@ -294,7 +301,7 @@ fn sync_parent(path: &Path) {
 /// finiteness of every value. Errors name the file.
 pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError> {
     let bytes = std::fs::read(path).map_err(|e| io_error(path, "cannot read", &e))?;
-    let header_len = read_prefix(path, &bytes)?;
+    let (version, header_len) = read_prefix(path, &bytes)?;
     let header_end = PREFIX_LEN
         .checked_add(header_len)
         .filter(|&end| end <= bytes.len())
@@ -318,14 +325,26 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
             ),
         ));
     }
-    if header.version != MODEL_FORMAT_VERSION {
+    if header.version != version {
         return Err(format_error(
             path,
             format!(
-                "header says version {} but the file starts as version {MODEL_FORMAT_VERSION}",
+                "header says version {} but the file starts as version {version}",
                 header.version
             ),
         ));
+    }
+    if version >= 3 {
+        // From version 3 on the map is recorded; its serde default (the
+        // official map, for version 2) must not stand in for a lost field.
+        let raw: serde_json::Value = serde_json::from_slice(&bytes[PREFIX_LEN..header_end])
+            .map_err(|e| format_error(path, format!("invalid JSON header: {e}")))?;
+        if raw["angles"].get("map").is_none() {
+            return Err(format_error(
+                path,
+                "the header's angles have no `map` (linear or sigmoid), which version 3 requires",
+            ));
+        }
     }
     let count = |name: &str, v: u64| {
         usize::try_from(v).map_err(|_| format_error(path, format!("{name} {v} is too large")))
@@ -450,8 +469,8 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
     Ok((model, header.extra))
 }
 
-/// Checks magic and version; returns the header length.
-fn read_prefix(path: &Path, bytes: &[u8]) -> Result<usize, ModelError> {
+/// Checks magic and version; returns the version and the header length.
+fn read_prefix(path: &Path, bytes: &[u8]) -> Result<(u32, usize), ModelError> {
     let head = &bytes[..bytes.len().min(16)];
     if head != &MODEL_MAGIC[..head.len()] || bytes.is_empty() {
         return Err(format_error(
@@ -488,18 +507,20 @@ fn read_prefix(path: &Path, bytes: &[u8]) -> Result<usize, ModelError> {
             ),
         ));
     }
-    if version != MODEL_FORMAT_VERSION {
+    if version < OLDEST_READ_VERSION {
         return Err(format_error(
             path,
             format!(
-                "unsupported model format version {version} (this build reads version {MODEL_FORMAT_VERSION})"
+                "unsupported model format version {version} (this build reads versions \
+                 {OLDEST_READ_VERSION} to {MODEL_FORMAT_VERSION})"
             ),
         ));
     }
     let mut len = [0u8; 8];
     len.copy_from_slice(&bytes[20..28]);
-    usize::try_from(u64::from_le_bytes(len))
-        .map_err(|_| format_error(path, "header length does not fit in memory"))
+    let len = usize::try_from(u64::from_le_bytes(len))
+        .map_err(|_| format_error(path, "header length does not fit in memory"))?;
+    Ok((version, len))
 }
 
 /// `<path>.tmp-<pid>`: beside the target, so the rename stays on one file
@@ -625,7 +646,8 @@ mod tests {
         let h: serde_json::Value =
             serde_json::from_slice(&bytes[PREFIX_LEN..PREFIX_LEN + header_len(&bytes)]).unwrap();
         assert_eq!(h["format"], "screwsplat-model");
-        assert_eq!(h["version"], 2);
+        assert_eq!(h["version"], 3);
+        assert_eq!(h["angles"]["map"], "linear");
         assert_eq!(h["n_gaussians"], 300);
         assert_eq!(h["arrays"][4]["shape"], serde_json::json!([300, 16, 3]));
     }
@@ -706,9 +728,32 @@ mod tests {
         std::fs::write(&path, bytes).unwrap();
         let msg = message(&load_model(&path).unwrap_err());
         assert!(
-            msg.contains("version 7") && msg.contains("version 2"),
+            msg.contains("version 7") && msg.contains("version 3"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn version_2_reads_with_the_official_map_and_version_3_needs_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, m) = saved(&dir);
+        // A version 2 file: no map in its header, version 2 in both places.
+        edit_header(&path, |h| {
+            h["version"] = 2.into();
+            h["angles"].as_object_mut().unwrap().remove("map");
+        });
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[16..20].copy_from_slice(&2u32.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        let (back, _) = load_model(&path).unwrap();
+        assert_eq!(back.angles.map(), crate::AngleMap::Sigmoid);
+        assert_eq!(back.angles.raw, m.angles.raw);
+        // The same header as version 3 is refused: the map was lost.
+        bytes[16..20].copy_from_slice(&3u32.to_le_bytes());
+        std::fs::write(&path, &bytes).unwrap();
+        edit_header(&path, |h| h["version"] = 3.into());
+        let msg = message(&load_model(&path).unwrap_err());
+        assert!(msg.contains("`map`"), "{msg}");
     }
 
     #[test]
@@ -722,7 +767,7 @@ mod tests {
         assert!(matches!(e, ModelError::Format { .. }), "{e}");
         let msg = message(&e);
         assert!(
-            msg.contains("version 1") && msg.contains("(w, v)") && msg.contains("version 2"),
+            msg.contains("version 1") && msg.contains("(w, v)") && msg.contains("version 3"),
             "{msg}"
         );
     }
@@ -851,8 +896,8 @@ mod tests {
         edit_header(&path, |h| h["format"] = "other".into());
         assert!(message(&load_model(&path).unwrap_err()).contains("\"other\""));
         restore();
-        edit_header(&path, |h| h["version"] = 3.into());
-        assert!(message(&load_model(&path).unwrap_err()).contains("header says version 3"));
+        edit_header(&path, |h| h["version"] = 2.into());
+        assert!(message(&load_model(&path).unwrap_err()).contains("header says version 2"));
     }
 
     #[test]

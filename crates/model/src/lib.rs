@@ -8,8 +8,9 @@
 //!   (part 0 is the static base, part `j + 1` follows screw `j`).
 //! - [`Screws`] holds `n_s` screw primitives `(S_j, gamma_j)`; `S_j` is kept
 //!   raw in f64 and re-normalised after every optimiser step.
-//! - [`JointAngles`] holds the bounded joint angles `theta_kj` per
-//!   configuration `k`.
+//! - [`JointAngles`] holds the joint angles `theta_kj` per configuration
+//!   `k`, through an [`AngleMap`] (linear by default; the official bounded
+//!   sigmoid on request).
 //! - [`replicate`] builds, for one configuration, the `n_g (n_s + 1)`
 //!   replicated Gaussians of the paper (minus those that cannot be seen);
 //!   [`backward`] maps the rasterizer's gradients back onto every model
@@ -27,11 +28,8 @@ mod replicate;
 pub use error::ModelError;
 pub use io::{MODEL_FORMAT_VERSION, MODEL_MAGIC, load_model, save_model};
 pub use knn::nearest_neighbour_log_scales;
-pub use model::{FoldTarget, Model, PruneReport};
-pub use params::{
-    JointAngles, PartGaussians, ScrewPrimitive, Screws, angle_bounds, bounded_angle,
-    bounded_angle_derivative, sigmoid,
-};
+pub use model::{FoldTarget, HARD_PART_MARGIN, Model, PruneReport};
+pub use params::{AngleMap, JointAngles, PartGaussians, ScrewPrimitive, Screws, sigmoid};
 pub use replicate::{
     ModelGrads, ReplicaCache, ReplicaMap, ReplicateOptions, backward, parsimony, replicate,
 };

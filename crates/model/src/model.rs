@@ -261,7 +261,7 @@ impl Model {
             .iter()
             .map(|&j| self.screws.items[j].kind)
             .collect();
-        let mut angles = JointAngles::new(self.n_configs(), &kinds);
+        let mut angles = JointAngles::with_map(self.n_configs(), &kinds, self.angles.map());
         for k in 0..self.n_configs() {
             for (nj, &oj) in report.kept.iter().enumerate() {
                 angles.set_angle(k, nj, self.angles.angle(k, oj));
@@ -271,6 +271,31 @@ impl Model {
         self.angles = angles;
         self.gaussians = out;
         report
+    }
+}
+
+/// How far below the kept part's logit [`Model::harden_parts`] puts every
+/// other part: their share, `e^-30`, is far under any alpha cut.
+pub const HARD_PART_MARGIN: f32 = 30.0;
+
+impl Model {
+    /// Gives every Gaussian to its most probable part alone, as a rigid-part
+    /// segmentation does: the other parts' logits drop [`HARD_PART_MARGIN`]
+    /// below it, and the opacity is scaled by the kept part's probability,
+    /// so the copy that carried most of the Gaussian renders exactly as
+    /// before while the smaller copies of the other parts vanish.
+    pub fn harden_parts(&mut self) {
+        let np = self.gaussians.n_parts;
+        for i in 0..self.gaussians.len() {
+            let p = self.dominant_part(i);
+            let share = self.gaussians.part_probs(i)[p] as f64;
+            let ol = &mut self.gaussians.opacity_logits[i];
+            *ol = scaled_opacity_logit(*ol, share, 1.0);
+            let l = &mut self.gaussians.part_logits[i * np..(i + 1) * np];
+            for (q, v) in l.iter_mut().enumerate() {
+                *v = if q == p { 0.0 } else { -HARD_PART_MARGIN };
+            }
+        }
     }
 }
 
@@ -401,7 +426,7 @@ impl Model {
         self.gaussians.n_parts = np - 1;
         let kept: Vec<usize> = (0..ns).filter(|&s| s != j).collect();
         let kinds: Vec<ScrewKind> = kept.iter().map(|&s| self.screws.items[s].kind).collect();
-        let mut angles = JointAngles::new(k, &kinds);
+        let mut angles = JointAngles::with_map(k, &kinds, self.angles.map());
         for c in 0..k {
             for (nj, &oj) in kept.iter().enumerate() {
                 angles.set_angle(c, nj, self.angles.angle(c, oj));
@@ -646,6 +671,31 @@ mod tests {
         let before = m.clone();
         assert!(m.fold_screw(1, FoldTarget::Base { config: 0 }));
         assert!(copies_kept(&before, &m, 2, &[(0, 0, 1.0), (1, 1, 1.0)]) > 150);
+    }
+
+    #[test]
+    fn hardening_keeps_each_dominant_copy_and_drops_the_rest() {
+        let mut m = one_hot_model();
+        mix_parts(&mut m);
+        let before = m.clone();
+        m.harden_parts();
+        for i in 0..m.gaussians.len() {
+            let p = before.dominant_part(i);
+            assert_eq!(m.dominant_part(i), p);
+            let (p0, p1) = (before.gaussians.part_probs(i), m.gaussians.part_probs(i));
+            let (s0, s1) = (before.gaussians.opacity(i), m.gaussians.opacity(i));
+            assert!((s0 * p0[p] - s1 * p1[p]).abs() < 1e-6, "Gaussian {i}");
+            for (q, &v) in p1.iter().enumerate() {
+                if q != p {
+                    assert!(v * s1 < 1e-12, "Gaussian {i} keeps part {q}: {v}");
+                }
+            }
+        }
+        // One-hot Gaussians render as before.
+        let mut one_hot = one_hot_model();
+        let r0 = render(&one_hot, 1);
+        one_hot.harden_parts();
+        assert!(max_diff(&r0, &render(&one_hot, 1)) < 1e-5);
     }
 
     #[test]

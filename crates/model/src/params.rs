@@ -17,8 +17,7 @@ fn sigmoid_f32(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 
-/// Half-range and centre offset of the bounded joint angle for a kind, as in
-/// the official code: `angle = 2 h sigmoid(x) - h` with `h = 1.57` (radians)
+/// Half-range of the official bounded joint value: `h = 1.57` (radians)
 /// for revolute and `h = 0.3` (scene units) for prismatic joints.
 fn half_range(kind: ScrewKind) -> f64 {
     match kind {
@@ -27,23 +26,97 @@ fn half_range(kind: ScrewKind) -> f64 {
     }
 }
 
-/// The open interval a joint angle of this kind lives in.
-pub fn angle_bounds(kind: ScrewKind) -> (f64, f64) {
-    let h = half_range(kind);
-    (-h, h)
+/// How a joint value is computed from its raw, optimised parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AngleMap {
+    /// `theta = (h / 2) x`: unbounded, with the slope the official map has
+    /// at 0, so early steps move a joint as the official code does, while a
+    /// door may swing a full turn and a slide run any length, and no value
+    /// ever loses its gradient.
+    #[default]
+    Linear,
+    /// The official code's `theta = 2 h sigmoid(x) - h` (`h` = 1.57 rad or
+    /// 0.3 scene units): no configuration can lie more than 90 degrees (0.3
+    /// units) from the reference configuration, and the gradient vanishes
+    /// near those bounds.
+    Sigmoid,
 }
 
-/// Joint angle from its raw value: `3.14 sigmoid(x) - 1.57` (revolute) or
-/// `0.6 sigmoid(x) - 0.3` (prismatic); `x = 0` gives exactly 0.
-pub fn bounded_angle(kind: ScrewKind, raw: f32) -> f64 {
-    let h = half_range(kind);
-    2.0 * h * sigmoid(raw as f64) - h
+impl AngleMap {
+    /// Files written before the map was recorded used the official one.
+    pub fn official() -> Self {
+        Self::Sigmoid
+    }
+
+    /// The joint value of raw parameter `raw` for a joint of `kind`.
+    pub fn value(self, kind: ScrewKind, raw: f32) -> f64 {
+        let h = half_range(kind);
+        match self {
+            Self::Linear => 0.5 * h * raw as f64,
+            Self::Sigmoid => 2.0 * h * sigmoid(raw as f64) - h,
+        }
+    }
+
+    /// `d value / d raw`.
+    pub fn derivative(self, kind: ScrewKind, raw: f32) -> f64 {
+        let h = half_range(kind);
+        match self {
+            Self::Linear => 0.5 * h,
+            Self::Sigmoid => {
+                let s = sigmoid(raw as f64);
+                2.0 * h * s * (1.0 - s)
+            }
+        }
+    }
+
+    /// The raw parameter giving `value`; values outside the open range of
+    /// [`AngleMap::Sigmoid`] are clamped just inside it.
+    pub fn raw(self, kind: ScrewKind, value: f64) -> f32 {
+        let h = half_range(kind);
+        match self {
+            Self::Linear => (2.0 * value / h) as f32,
+            Self::Sigmoid => {
+                // 1e-6 keeps the raw value finite (|x| < 14) and f32-representable.
+                let s = ((value + h) / (2.0 * h)).clamp(1e-6, 1.0 - 1e-6);
+                (s / (1.0 - s)).ln() as f32
+            }
+        }
+    }
+
+    /// The interval joint values of `kind` live in.
+    pub fn bounds(self, kind: ScrewKind) -> (f64, f64) {
+        match self {
+            Self::Linear => (f64::NEG_INFINITY, f64::INFINITY),
+            Self::Sigmoid => {
+                let h = half_range(kind);
+                (-h, h)
+            }
+        }
+    }
 }
 
-/// `d bounded_angle / d raw`.
-pub fn bounded_angle_derivative(kind: ScrewKind, raw: f32) -> f64 {
-    let s = sigmoid(raw as f64);
-    2.0 * half_range(kind) * s * (1.0 - s)
+impl std::fmt::Display for AngleMap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Linear => "linear",
+            Self::Sigmoid => "sigmoid",
+        })
+    }
+}
+
+impl std::str::FromStr for AngleMap {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "linear" => Ok(Self::Linear),
+            "sigmoid" => Ok(Self::Sigmoid),
+            other => Err(format!(
+                "unknown joint-value map '{other}' (expected linear or sigmoid)"
+            )),
+        }
+    }
 }
 
 /// Part-aware Gaussians in structure-of-arrays layout (f32).
@@ -525,25 +598,51 @@ impl Screws {
     }
 }
 
-/// Joint angles `theta_kj`, stored raw `[config][screw]` and bounded through
-/// a scaled sigmoid ([`bounded_angle`]) as in the official code.
+/// Joint angles `theta_kj`, stored raw `[config][screw]` and mapped to
+/// values by an [`AngleMap`].
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct JointAngles {
     /// Raw values, `[config][screw]`.
     pub raw: Vec<f32>,
     kinds: Vec<ScrewKind>,
     n_configs: usize,
+    #[serde(default = "AngleMap::official")]
+    map: AngleMap,
 }
 
 impl JointAngles {
     /// All angles 0 (raw 0) for `n_configs` configurations of screws of the
-    /// given kinds.
+    /// given kinds, with the default (linear) map.
     pub fn new(n_configs: usize, kinds: &[ScrewKind]) -> Self {
+        Self::with_map(n_configs, kinds, AngleMap::default())
+    }
+
+    /// All angles 0 with the given map.
+    pub fn with_map(n_configs: usize, kinds: &[ScrewKind], map: AngleMap) -> Self {
         Self {
             raw: vec![0.0; n_configs * kinds.len()],
             kinds: kinds.to_vec(),
             n_configs,
+            map,
         }
+    }
+
+    /// The map from raw parameters to values.
+    pub fn map(&self) -> AngleMap {
+        self.map
+    }
+
+    /// Changes the map, keeping every value (clamped into the new map's
+    /// range).
+    pub fn set_map(&mut self, map: AngleMap) {
+        for k in 0..self.n_configs {
+            for j in 0..self.kinds.len() {
+                let v = self.angle(k, j);
+                let i = self.index(k, j);
+                self.raw[i] = map.raw(self.kinds[j], v);
+            }
+        }
+        self.map = map;
     }
 
     /// All angles 0 for the screws of `screws`.
@@ -581,22 +680,18 @@ impl JointAngles {
 
     /// Angle of screw `j` in configuration `k` (radians or scene units).
     pub fn angle(&self, k: usize, j: usize) -> f64 {
-        bounded_angle(self.kinds[j], self.raw(k, j))
+        self.map.value(self.kinds[j], self.raw(k, j))
     }
 
     /// `d angle(k, j) / d raw(k, j)`.
     pub fn angle_derivative(&self, k: usize, j: usize) -> f64 {
-        bounded_angle_derivative(self.kinds[j], self.raw(k, j))
+        self.map.derivative(self.kinds[j], self.raw(k, j))
     }
 
-    /// Sets angle `(k, j)` by inverting the bounded sigmoid; values outside
-    /// the open range are clamped just inside it.
+    /// Sets angle `(k, j)` by inverting the map (see [`AngleMap::raw`]).
     pub fn set_angle(&mut self, k: usize, j: usize, value: f64) {
-        let h = half_range(self.kinds[j]);
-        // 1e-6 keeps the raw value finite (|x| < 14) and f32-representable.
-        let s = ((value + h) / (2.0 * h)).clamp(1e-6, 1.0 - 1e-6);
         let i = self.index(k, j);
-        self.raw[i] = (s / (1.0 - s)).ln() as f32;
+        self.raw[i] = self.map.raw(self.kinds[j], value);
     }
 
     /// Checks that the angles belong to `screws` and are finite.
@@ -634,32 +729,76 @@ mod tests {
     #[test]
     fn angles_start_at_zero_and_invert() {
         let kinds = [ScrewKind::Revolute, ScrewKind::Prismatic];
-        let mut a = JointAngles::new(3, &kinds);
-        for k in 0..3 {
-            for j in 0..2 {
-                assert_eq!(a.angle(k, j), 0.0);
+        for map in [AngleMap::Linear, AngleMap::Sigmoid] {
+            let mut a = JointAngles::with_map(3, &kinds, map);
+            for k in 0..3 {
+                for j in 0..2 {
+                    assert_eq!(a.angle(k, j), 0.0);
+                }
+            }
+            a.set_angle(1, 0, 0.7);
+            a.set_angle(2, 1, -0.21);
+            assert!((a.angle(1, 0) - 0.7).abs() < 1e-6);
+            assert!((a.angle(2, 1) + 0.21).abs() < 1e-6);
+            // Derivative against central differences, at 0 and away from it.
+            for (k, j) in [(0, 0), (0, 1), (1, 0), (2, 1)] {
+                let h = 1e-3f32;
+                let mut p = a.clone();
+                let mut m = a.clone();
+                let i = k * 2 + j;
+                p.raw[i] += h;
+                m.raw[i] -= h;
+                let fd = (p.angle(k, j) - m.angle(k, j)) / (p.raw[i] - m.raw[i]) as f64;
+                assert!((fd - a.angle_derivative(k, j)).abs() < 1e-5, "{map:?}");
             }
         }
-        a.set_angle(1, 0, 0.7);
-        a.set_angle(2, 1, -0.21);
-        assert!((a.angle(1, 0) - 0.7).abs() < 1e-6);
-        assert!((a.angle(2, 1) + 0.21).abs() < 1e-6);
+        // Both maps have the official slope at 0: h / 2.
+        for (kind, h) in [(ScrewKind::Revolute, 1.57), (ScrewKind::Prismatic, 0.3)] {
+            for map in [AngleMap::Linear, AngleMap::Sigmoid] {
+                assert!((map.derivative(kind, 0.0) - 0.5 * h).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn only_the_official_map_is_bounded() {
+        let kinds = [ScrewKind::Revolute, ScrewKind::Prismatic];
+        let mut a = JointAngles::with_map(1, &kinds, AngleMap::Sigmoid);
         a.set_angle(0, 0, 5.0);
         assert!(a.angle(0, 0) < 1.57 && a.angle(0, 0) > 1.569);
         assert!(a.raw(0, 0).is_finite());
-        // Derivative against central differences.
-        for (k, j) in [(1, 0), (2, 1)] {
-            let h = 1e-3f32;
-            let mut p = a.clone();
-            let mut m = a.clone();
-            let i = k * 2 + j;
-            p.raw[i] += h;
-            m.raw[i] -= h;
-            let fd = (p.angle(k, j) - m.angle(k, j)) / (p.raw[i] - m.raw[i]) as f64;
-            assert!((fd - a.angle_derivative(k, j)).abs() < 1e-5);
+        assert_eq!(AngleMap::Sigmoid.bounds(ScrewKind::Prismatic), (-0.3, 0.3));
+        // A lid opened 177 degrees and a 0.45-unit slide are representable,
+        // and keep their full gradient.
+        let mut b = JointAngles::new(1, &kinds);
+        b.set_angle(0, 0, 3.09);
+        b.set_angle(0, 1, -0.45);
+        assert!((b.angle(0, 0) - 3.09).abs() < 1e-6);
+        assert!((b.angle(0, 1) + 0.45).abs() < 1e-6);
+        assert_eq!(b.angle_derivative(0, 0), 0.5 * 1.57);
+        // Changing the map keeps the values.
+        b.set_angle(0, 0, 1.2);
+        b.set_map(AngleMap::Sigmoid);
+        assert!((b.angle(0, 0) - 1.2).abs() < 1e-6);
+        assert!(
+            (b.angle(0, 1) + 0.3).abs() < 1e-5,
+            "clamped into the official range"
+        );
+        assert_eq!(b.map(), AngleMap::Sigmoid);
+        for map in [AngleMap::Linear, AngleMap::Sigmoid] {
+            assert_eq!(map.to_string().parse::<AngleMap>(), Ok(map));
         }
-        let (lo, hi) = angle_bounds(ScrewKind::Prismatic);
-        assert_eq!((lo, hi), (-0.3, 0.3));
+        assert!("tanh".parse::<AngleMap>().is_err());
+    }
+
+    #[test]
+    fn files_without_a_map_read_as_the_official_one() {
+        let a = JointAngles::new(2, &[ScrewKind::Revolute]);
+        let mut v = serde_json::to_value(&a).unwrap();
+        assert_eq!(v["map"], "linear");
+        v.as_object_mut().unwrap().remove("map");
+        let back: JointAngles = serde_json::from_value(v).unwrap();
+        assert_eq!(back.map(), AngleMap::Sigmoid);
     }
 
     #[test]

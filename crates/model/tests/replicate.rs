@@ -74,6 +74,7 @@ fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
 /// What the reference needs besides the parameters.
 struct Layout {
     kinds: Vec<ScrewKind>,
+    map: AngleMap,
     fixed: Vec<bool>,
     n_parts: usize,
     sh_coeffs: usize,
@@ -84,6 +85,7 @@ struct Layout {
 fn reference_loss(p: &Flat, layout: &Layout, map: &ReplicaMap, w: &Gradients) -> f64 {
     let Layout {
         kinds,
+        map: angle_map,
         fixed,
         n_parts,
         sh_coeffs,
@@ -143,7 +145,10 @@ fn reference_loss(p: &Flat, layout: &Layout, map: &ReplicaMap, w: &Gradients) ->
             } else {
                 0.3
             };
-            let theta = 2.0 * h * sig(ar[j]) - h;
+            let theta = match angle_map {
+                AngleMap::Linear => 0.5 * h * ar[j],
+                AngleMap::Sigmoid => 2.0 * h * sig(ar[j]) - h,
+            };
             let motion = screw.exp(theta);
             let qr = match kinds[j] {
                 ScrewKind::Revolute => {
@@ -199,7 +204,7 @@ fn analytic(grads: &ModelGrads, name: &str) -> Vec<f64> {
     }
 }
 
-fn check_backward_against_reference(sh_degree: u32, seed: u64) {
+fn check_backward_against_reference(sh_degree: u32, seed: u64, angle_map: AngleMap) {
     let mut r = rng(seed);
     let screws = four_screws();
     let n_parts = screws.len() + 1;
@@ -208,7 +213,8 @@ fn check_backward_against_reference(sh_degree: u32, seed: u64) {
     // the alpha cut; both must stay out of the loss and the gradients.
     g.part_logits[3 * n_parts + 2] = -9.0;
     g.opacity_logits[5] = -7.0;
-    let angles = angles_for(&screws, &[0.7, 0.12, 0.3, -0.2]);
+    let mut angles = angles_for(&screws, &[0.7, 0.12, 0.3, -0.2]);
+    angles.set_map(angle_map);
     let config = 1;
     let opts = ReplicateOptions {
         sh_degree,
@@ -240,6 +246,7 @@ fn check_backward_against_reference(sh_degree: u32, seed: u64) {
 
     let layout = Layout {
         kinds: screws.kinds(),
+        map: angle_map,
         fixed: screws.items.iter().map(|s| s.fixed_confidence).collect(),
         n_parts,
         sh_coeffs: g.sh_coeffs,
@@ -303,12 +310,17 @@ fn check_backward_against_reference(sh_degree: u32, seed: u64) {
 
 #[test]
 fn backward_matches_f64_finite_differences() {
-    check_backward_against_reference(1, 11);
+    check_backward_against_reference(1, 11, AngleMap::Linear);
+}
+
+#[test]
+fn backward_matches_f64_finite_differences_official_angle_map() {
+    check_backward_against_reference(1, 13, AngleMap::Sigmoid);
 }
 
 #[test]
 fn backward_matches_f64_finite_differences_degree_0() {
-    check_backward_against_reference(0, 12);
+    check_backward_against_reference(0, 12, AngleMap::Linear);
 }
 
 // ---------------------------------------------------------------------------

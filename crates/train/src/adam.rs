@@ -717,6 +717,22 @@ impl ModelOptimizer {
     /// # Panics
     /// When `grads` or the optimiser state is not shaped like `model`.
     pub fn step(&mut self, model: &mut Model, grads: &Grads, step: u64, frozen: &Frozen) {
+        self.step_scaled(model, grads, step, frozen, 1.0);
+    }
+
+    /// [`Self::step`] with the screw and joint-angle learning rates times
+    /// `motion_factor` (the decaying rates of the joint refinement).
+    ///
+    /// # Panics
+    /// As [`Self::step`].
+    pub fn step_scaled(
+        &mut self,
+        model: &mut Model,
+        grads: &Grads,
+        step: u64,
+        frozen: &Frozen,
+        motion_factor: f32,
+    ) {
         if let Err(e) = self.check_shapes(model) {
             panic!("optimiser out of sync with the model: {e}");
         }
@@ -780,14 +796,14 @@ impl ModelOptimizer {
                 &mut dir,
                 grads.screw_dir.as_flattened(),
                 &mut self.screw_dir,
-                lr.screw as f64,
+                (lr.screw * motion_factor) as f64,
                 t,
             );
             adam_f64(
                 &mut point,
                 grads.screw_point.as_flattened(),
                 &mut self.screw_point,
-                lr.screw as f64,
+                (lr.screw * motion_factor) as f64,
                 t,
             );
             for (j, s) in items.iter_mut().enumerate() {
@@ -820,7 +836,7 @@ impl ModelOptimizer {
                     &mut model.angles.raw[r.clone()],
                     &grads.angles_raw[r],
                     mo,
-                    &[lr.angles],
+                    &[lr.angles * motion_factor],
                     self.steps.angles[k],
                 );
             }

@@ -3,6 +3,7 @@
 //! official schedule is a default here.
 
 use clap::{Args, ValueEnum};
+use screwsplat_model::AngleMap;
 use serde::{Deserialize, Serialize};
 
 /// A named schedule.
@@ -119,6 +120,28 @@ pub struct TrainConfig {
     /// confidence rates as well splits a laptop lid over several screws.
     #[arg(long, help_heading = "Schedule")]
     pub angle_lr_scale: Option<f32>,
+    /// After screw pruning, keep refining screws and joint values (the
+    /// official code freezes them there) with every Gaussian given to its
+    /// most probable part alone; `false` is the official fine-tune.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
+    #[serde(default)]
+    pub joint_refine: bool,
+    /// Learning-rate factor of screws and joint values when the joint
+    /// refinement starts; it decays log-linearly to `--refine-lr-end` at
+    /// the last step.
+    #[arg(long, default_value_t = 1.0, help_heading = "Screws")]
+    #[serde(default = "one")]
+    pub refine_lr_start: f32,
+    /// Learning-rate factor of screws and joint values at the last step.
+    #[arg(long, default_value_t = 0.01, help_heading = "Screws")]
+    #[serde(default = "one_hundredth")]
+    pub refine_lr_end: f32,
+    /// How joint values follow their parameters: `linear` (any angle, any
+    /// slide length) or `sigmoid` (the official code's bounded map: at most
+    /// 90 degrees or 0.3 scene units from the reference configuration).
+    #[arg(long, default_value_t = AngleMap::Linear, help_heading = "Screws")]
+    #[serde(default = "AngleMap::official")]
+    pub angle_map: AngleMap,
     /// Write a checkpoint every this many steps.
     #[arg(long, default_value_t = 500, help_heading = "Output")]
     pub checkpoint_every: u64,
@@ -157,10 +180,22 @@ impl Default for TrainConfig {
             fold_views: 12,
             motion_lr_scale: None,
             angle_lr_scale: None,
+            joint_refine: true,
+            refine_lr_start: 1.0,
+            refine_lr_end: 0.01,
+            angle_map: AngleMap::Linear,
             checkpoint_every: 500,
             log_every: 50,
         }
     }
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+fn one_hundredth() -> f32 {
+    0.01
 }
 
 /// Steps of the paper's schedule.
@@ -193,6 +228,22 @@ impl TrainConfig {
     /// The learning-rate multiplier for motion parameters.
     pub fn motion_lr_scale(&self) -> f32 {
         self.motion_lr_scale.unwrap_or(1.0)
+    }
+
+    /// The factor on the screw and joint-angle learning rates at `step`:
+    /// 1 before the pruning step; during the joint refinement, log-linear
+    /// from `refine_lr_start` to `refine_lr_end` over the remaining steps.
+    pub fn motion_factor(&self, s: &Schedule, step: u64) -> f32 {
+        if !self.joint_refine || step < s.screw_prune_at {
+            return 1.0;
+        }
+        let span = s.iterations.saturating_sub(s.screw_prune_at).max(1) as f64;
+        let t = ((step - s.screw_prune_at) as f64 / span).clamp(0.0, 1.0);
+        let (a, b) = (
+            (self.refine_lr_start.max(1e-12) as f64).ln(),
+            (self.refine_lr_end.max(1e-12) as f64).ln(),
+        );
+        (a + (b - a) * t).exp() as f32
     }
 
     /// The extra learning-rate multiplier for joint angles of this preset.

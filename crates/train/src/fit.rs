@@ -180,6 +180,7 @@ impl<'a> Trainer<'a> {
             model.screws = Screws { items };
             model.angles = JointAngles::for_screws(k, &model.screws);
         }
+        model.angles.set_map(config.angle_map);
         let base = LearningRates::default();
         let f = config.motion_lr_scale();
         let lr = LearningRates {
@@ -259,11 +260,12 @@ impl<'a> Trainer<'a> {
 
     fn frozen(&self) -> Frozen {
         let after_prune = self.step >= self.schedule.screw_prune_at;
+        let refine = after_prune && self.config.joint_refine;
         Frozen {
-            screws: after_prune,
-            angles: after_prune,
+            screws: after_prune && !refine,
+            angles: after_prune && !refine,
             gamma: after_prune || self.config.spawn.is_some(),
-            part_logits: false,
+            part_logits: refine,
         }
     }
 
@@ -357,7 +359,9 @@ impl<'a> Trainer<'a> {
                 .accumulate_weighted(&map, &self.model.gaussians, &g.grad2d_norm, &fwd.radii);
         }
         let frozen = self.frozen();
-        self.optimizer.step(&mut self.model, &grads, step, &frozen);
+        let motion = self.config.motion_factor(&self.schedule, step);
+        self.optimizer
+            .step_scaled(&mut self.model, &grads, step, &frozen, motion);
         if let Some(group) = first_non_finite_parameter(&self.model) {
             return Err(self.non_finite(&format!("the parameter group '{group}'")));
         }
@@ -469,6 +473,11 @@ impl<'a> Trainer<'a> {
                     step: done,
                     message: e.to_string(),
                 })?;
+            }
+            if self.config.joint_refine {
+                // Screws and joint values keep moving from here; each one is
+                // fitted to its own part's Gaussians only.
+                self.model.harden_parts();
             }
             self.optimizer.reset_screw_state(&self.model);
             for g in [Group::Means, Group::Quats, Group::Opacity] {
