@@ -14,7 +14,16 @@ use glam::{Vec3, vec3};
 use screwsplat_math::Rigid;
 
 /// Names accepted by [`builtin`].
-pub const BUILTIN_NAMES: &[&str] = &["laptop", "drawer", "fridge", "storage-3", "box-lid"];
+pub const BUILTIN_NAMES: &[&str] = &[
+    "laptop",
+    "drawer",
+    "fridge",
+    "storage-3",
+    "box-lid",
+    "fridge-wide",
+    "cabinet-5",
+    "dresser-6",
+];
 
 /// The built-in object called `name`, or `None` for an unknown name.
 pub fn builtin(name: &str) -> Option<ArticulatedObject> {
@@ -24,6 +33,9 @@ pub fn builtin(name: &str) -> Option<ArticulatedObject> {
         "fridge" => fridge(),
         "storage-3" => storage3(),
         "box-lid" => box_lid(),
+        "fridge-wide" => fridge_wide(),
+        "cabinet-5" => cabinet5(),
+        "dresser-6" => dresser6(),
         _ => return None,
     };
     Some(object)
@@ -44,6 +56,15 @@ pub fn describe(name: &str) -> Option<&'static str> {
         }
         "box-lid" => {
             "open box 0.30 x 0.22 x 0.15 m; lid on a revolute hinge along the back, 0 (closed) to 2.0 rad"
+        }
+        "fridge-wide" => {
+            "fridge 0.44 m tall; door on a vertical revolute hinge opening flat against the side, 0 to 3.0 rad (172 degrees)"
+        }
+        "cabinet-5" => {
+            "cabinet 0.44 x 0.24 x 0.32 m; a door on each side (revolute, 0 to 1.6 rad) and three drawers in the middle (prismatic, 0 to 0.12 m)"
+        }
+        "dresser-6" => {
+            "dresser 0.40 x 0.25 x 0.36 m; six drawers in two columns of three (prismatic, 0 to 0.12 m)"
         }
         _ => return None,
     })
@@ -501,6 +522,297 @@ fn box_lid() -> ArticulatedObject {
     assembly.finish("box-lid")
 }
 
+/// Fridge whose door opens flat against its side: a narrow body and a
+/// full-height door hinged on its +y back edge (axis +z), from closed to
+/// 172 degrees, so that the joint moves far from every reference
+/// configuration (the official bounded joint values reach 90 degrees).
+fn fridge_wide() -> ArticulatedObject {
+    // The body sits towards -y so that the door, swung round to +y, keeps
+    // the swept volume centred.
+    let front = 0.03;
+    let min = vec3(front - 0.20, -0.17, -0.22);
+    let max = vec3(front, 0.03, 0.22);
+    let mut mb = MeshBuilder::new();
+    let shell = mb.material("body", &procedural::checker([0.55, 0.85, 0.70], 71));
+    let liner = mb.material("liner", &procedural::checker([0.93, 0.90, 0.84], 72));
+    carcass(&mut mb, shell, min, max);
+    for z in [-0.07, 0.06] {
+        mb.cuboid(
+            vec3(min.x + PANEL, min.y + PANEL, z),
+            vec3(front - 0.02, max.y - PANEL, z + 0.008),
+            liner,
+        );
+    }
+    let mut assembly = Assembly::new(mb.finish());
+
+    let mut mb = MeshBuilder::new();
+    let door = mb.material("door", &procedural::checker([0.86, 0.40, 0.52], 73));
+    let inner = mb.material("door_liner", &procedural::checker([0.95, 0.84, 0.86], 74));
+    let metal = mb.material("handle", &procedural::metal([0.78, 0.78, 0.8], 75));
+    let thick = 0.022;
+    mb.cuboid_faces(
+        vec3(front, min.y, min.z + 0.002),
+        vec3(front + thick, max.y, max.z - 0.002),
+        [inner, door, door, door, door, door],
+    );
+    handle(
+        &mut mb,
+        metal,
+        front + thick,
+        min.y + 0.025,
+        0.08,
+        0.16,
+        true,
+    );
+    assembly.attach(
+        "door",
+        JointKind::Revolute,
+        mb.finish(),
+        vec3(front, max.y, 0.0),
+        Vec3::Z,
+        (0.0, 3.0),
+    );
+    assembly.finish("fridge-wide")
+}
+
+/// A drawer per cell of a column: its front covers the cell's share of the
+/// carcass front, and its box slides in the opening between the shelves.
+struct Column {
+    /// Front panel extent along y.
+    front_y: (f32, f32),
+    /// Opening extent along y (inside the walls).
+    open_y: (f32, f32),
+}
+
+/// Adds one drawer per row of `column`, rows split by shelves at `shelves`
+/// (z of their centres) inside `min..max`; `colours` gives each drawer's
+/// hue and texture seed, top row first.
+#[allow(clippy::too_many_arguments)]
+fn drawer_column(
+    assembly: &mut Assembly,
+    base: &mut MeshBuilder,
+    wood: u32,
+    column: &Column,
+    shelves: &[f32],
+    min: Vec3,
+    max: Vec3,
+    names: &[&str],
+    colours: &[([f32; 3], u32)],
+) {
+    let (t, h, reveal) = (PANEL, 0.5 * PANEL, 0.0015);
+    let front = max.x;
+    let x_in = min.x + t;
+    for &z in shelves {
+        base.cuboid(
+            vec3(x_in, column.open_y.0, z - h),
+            vec3(front, column.open_y.1, z + h),
+            wood,
+        );
+    }
+    // Cell bounds along z, top first: carcass or shelf centres.
+    let mut bounds = vec![max.z];
+    bounds.extend(shelves.iter().rev());
+    bounds.push(min.z);
+    for (row, (name, &(colour, seed))) in names.iter().zip(colours).enumerate() {
+        let (z1, z0) = (bounds[row], bounds[row + 1]);
+        let inner_z0 = if row + 1 == bounds.len() - 1 {
+            z0 + t
+        } else {
+            z0 + h
+        };
+        let inner_z1 = if row == 0 { z1 - t } else { z1 - h };
+        let part = drawer_part(&DrawerSpec {
+            colour,
+            seed,
+            front: (
+                vec3(front, column.front_y.0 + reveal, z0 + reveal),
+                vec3(front + t, column.front_y.1 - reveal, z1 - reveal),
+            ),
+            opening: (
+                vec3(x_in, column.open_y.0, inner_z0),
+                vec3(front, column.open_y.1, inner_z1),
+            ),
+            depth: 0.2,
+            height: 0.6 * (inner_z1 - inner_z0),
+        });
+        let centre = vec3(
+            front,
+            0.5 * (column.front_y.0 + column.front_y.1),
+            0.5 * (z0 + z1),
+        );
+        assembly.attach(
+            name,
+            JointKind::Prismatic,
+            part,
+            centre,
+            Vec3::X,
+            (0.0, 0.12),
+        );
+    }
+}
+
+/// Dresser with six drawers (six prismatic joints) in two columns of three,
+/// split by a vertical divider and a shelf between rows.
+fn dresser6() -> ArticulatedObject {
+    let front = 0.06;
+    let min = vec3(front - 0.25, -0.2, -0.18);
+    let max = vec3(front, 0.2, 0.18);
+    let (t, h) = (PANEL, 0.5 * PANEL);
+    let mut mb = MeshBuilder::new();
+    let wood = mb.material("carcass", &procedural::wood([0.66, 0.50, 0.36], 61));
+    carcass(&mut mb, wood, min, max);
+    mb.cuboid(
+        vec3(min.x + t, -h, min.z + t),
+        vec3(front, h, max.z - t),
+        wood,
+    );
+    let shelves = [-0.06, 0.06];
+    let mut assembly = Assembly::new(Mesh::default());
+    let left = Column {
+        front_y: (min.y, 0.0),
+        open_y: (min.y + t, -h),
+    };
+    let right = Column {
+        front_y: (0.0, max.y),
+        open_y: (h, max.y - t),
+    };
+    drawer_column(
+        &mut assembly,
+        &mut mb,
+        wood,
+        &left,
+        &shelves,
+        min,
+        max,
+        &[
+            "drawer_left_top",
+            "drawer_left_middle",
+            "drawer_left_bottom",
+        ],
+        &[
+            ([0.90, 0.42, 0.36], 62),
+            ([0.46, 0.76, 0.38], 63),
+            ([0.36, 0.52, 0.90], 64),
+        ],
+    );
+    drawer_column(
+        &mut assembly,
+        &mut mb,
+        wood,
+        &right,
+        &shelves,
+        min,
+        max,
+        &[
+            "drawer_right_top",
+            "drawer_right_middle",
+            "drawer_right_bottom",
+        ],
+        &[
+            ([0.92, 0.78, 0.30], 65),
+            ([0.70, 0.40, 0.80], 66),
+            ([0.30, 0.78, 0.80], 67),
+        ],
+    );
+    assembly.links[0].mesh = mb.finish();
+    assembly.finish("dresser-6")
+}
+
+/// Cabinet with five joints: a door on each side, each hinged on its outer
+/// edge (revolute), and three drawers stacked in the middle column
+/// (prismatic).
+fn cabinet5() -> ArticulatedObject {
+    let front = 0.05;
+    let min = vec3(front - 0.24, -0.22, -0.16);
+    let max = vec3(front, 0.22, 0.16);
+    let (t, h, reveal) = (PANEL, 0.5 * PANEL, 0.0015);
+    let split = 0.075;
+    let mut mb = MeshBuilder::new();
+    let wood = mb.material("carcass", &procedural::wood([0.74, 0.64, 0.50], 81));
+    carcass(&mut mb, wood, min, max);
+    for y in [-split, split] {
+        mb.cuboid(
+            vec3(min.x + t, y - h, min.z + t),
+            vec3(front, y + h, max.z - t),
+            wood,
+        );
+    }
+    // A shelf behind each door.
+    for (y0, y1) in [(min.y + t, -split - h), (split + h, max.y - t)] {
+        mb.cuboid(
+            vec3(min.x + t, y0, -0.004),
+            vec3(front - 0.02, y1, 0.004),
+            wood,
+        );
+    }
+    let mut assembly = Assembly::new(Mesh::default());
+    for (name, colour, seed, y0, y1, hinge_y, axis) in [
+        (
+            "door_left",
+            [0.40, 0.55, 0.88],
+            82,
+            min.y,
+            -split - reveal,
+            min.y,
+            Vec3::NEG_Z,
+        ),
+        (
+            "door_right",
+            [0.88, 0.52, 0.40],
+            84,
+            split + reveal,
+            max.y,
+            max.y,
+            Vec3::Z,
+        ),
+    ] {
+        let mut dm = MeshBuilder::new();
+        let door = dm.material("door", &procedural::checker(colour, seed));
+        let inner = dm.material(
+            "door_inside",
+            &procedural::checker(lighter(colour), seed + 1),
+        );
+        let metal = dm.material("handle", &procedural::metal([0.78, 0.78, 0.8], seed + 2));
+        dm.cuboid_faces(
+            vec3(front, y0, min.z + reveal),
+            vec3(front + 0.015, y1, max.z - reveal),
+            [inner, door, door, door, door, door],
+        );
+        // The handle sits by the free edge.
+        let free = if hinge_y < 0.0 { y1 - 0.02 } else { y0 + 0.02 };
+        handle(&mut dm, metal, front + 0.015, free, 0.0, 0.11, true);
+        assembly.attach(
+            name,
+            JointKind::Revolute,
+            dm.finish(),
+            vec3(front, hinge_y, 0.0),
+            axis,
+            (0.0, 1.6),
+        );
+    }
+    let middle = Column {
+        front_y: (-split, split),
+        open_y: (-split + h, split - h),
+    };
+    drawer_column(
+        &mut assembly,
+        &mut mb,
+        wood,
+        &middle,
+        &[-0.055, 0.055],
+        min,
+        max,
+        &["drawer_top", "drawer_middle", "drawer_bottom"],
+        &[
+            ([0.46, 0.76, 0.38], 86),
+            ([0.92, 0.78, 0.30], 87),
+            ([0.70, 0.40, 0.80], 88),
+        ],
+    );
+    assembly.links[0].mesh = mb.finish();
+    assembly.finish("cabinet-5")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -585,6 +897,12 @@ mod tests {
         assert_eq!(kinds("fridge"), [Revolute]);
         assert_eq!(kinds("storage-3"), [Revolute, Prismatic, Prismatic]);
         assert_eq!(kinds("box-lid"), [Revolute]);
+        assert_eq!(kinds("fridge-wide"), [Revolute]);
+        assert_eq!(
+            kinds("cabinet-5"),
+            [Revolute, Revolute, Prismatic, Prismatic, Prismatic]
+        );
+        assert_eq!(kinds("dresser-6"), [Prismatic; 6]);
         for o in all() {
             for j in &o.joints {
                 let (lo, hi) = j.limits.expect("every built-in joint has limits");
