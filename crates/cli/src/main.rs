@@ -414,8 +414,13 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     }
     println!("recovered joints: {}", rep.joints.len());
     for (i, j) in rep.joints.iter().enumerate() {
+        let evidence = match j.fold_cost {
+            Some(c) if j.weak => format!(", fold cost {:+.0}% (WEAK: may be spurious)", 100.0 * c),
+            Some(c) => format!(", fold cost {:+.0}%", 100.0 * c),
+            None => String::new(),
+        };
         println!(
-            "  [{i}] {:9} axis [{:7.4} {:7.4} {:7.4}] origin [{:7.4} {:7.4} {:7.4}] confidence {:.3}",
+            "  [{i}] {:9} axis [{:7.4} {:7.4} {:7.4}] origin [{:7.4} {:7.4} {:7.4}] confidence {:.3}{evidence}",
             j.kind,
             j.axis[0],
             j.axis[1],

@@ -85,3 +85,91 @@ fn help_lists_subcommands() {
         "{out}"
     );
 }
+
+/// `bench` over variants and seeds: one run per object, variant and seed,
+/// and one table with a row for each and a summary over the seeds.
+#[test]
+fn bench_runs_every_variant_and_seed_into_one_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let (ok, _, err) = screwsplat(&[
+        "synth",
+        "drawer",
+        "--out",
+        &p("ds"),
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--views",
+        "12",
+        "--samples",
+        "64",
+        "--configs",
+        "3",
+        "--quiet",
+    ]);
+    assert!(ok, "synth failed: {err}");
+    let (ok, out, err) = screwsplat(&[
+        "bench",
+        "--suite",
+        &p("ds"),
+        "--variants",
+        "all",
+        "k2:0,2",
+        "views:4@0",
+        "--seeds",
+        "0",
+        "1",
+        "--out",
+        &p("bench"),
+        "--iterations",
+        "30",
+        "--fold-tolerance",
+        "0",
+        "--no-geometry",
+        "--quiet",
+    ]);
+    assert!(ok, "bench failed: {err}\n{out}");
+    let table = std::fs::read_to_string(dir.path().join("bench/table.md")).unwrap();
+    for (variant, tag) in [
+        ("all", ""),
+        ("k2:0,2", ".k2-0-2"),
+        ("views:4@0", ".views4-az0"),
+    ] {
+        for seed in [0, 1] {
+            let row = format!("| ds | {variant} | {seed} |");
+            assert!(table.contains(&row), "{row} missing:\n{table}");
+            let run = dir.path().join(format!("bench/runs/ds{tag}.seed{seed}"));
+            assert!(run.join("report.json").is_file(), "{}", run.display());
+        }
+        assert!(table.contains(&format!("| ds | {variant} | ")), "{table}");
+    }
+    assert!(table.contains("## Over seeds"), "{table}");
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("bench/table.json")).unwrap())
+            .unwrap();
+    let rows = json["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 6);
+    assert!(
+        rows.iter()
+            .any(|r| r["variant"] == "k2:0,2" && r["seed"] == 1)
+    );
+    // The two-configuration variant was fitted on two configurations.
+    let rep: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(dir.path().join("bench/runs/ds.k2-0-2.seed0/report.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(rep["configurations"].as_array().unwrap().len(), 2);
+    // A bad variant is refused before anything runs.
+    let (ok, _, err) = screwsplat(&[
+        "bench",
+        "--suite",
+        &p("ds"),
+        "--variants",
+        "k2:0",
+        "--out",
+        &p("b2"),
+    ]);
+    assert!(!ok && err.contains("variant"), "{err}");
+}

@@ -162,10 +162,21 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
     let (mut eval, eval_paths, eval_samples) = read_all(&eval_entries)?;
     samples.extend(eval_samples);
 
-    let joints = match &gt {
+    let (joints, theta_index) = match &gt {
         Some(g) => parse_joints(&gt_path, g, &configurations, &eval)?,
-        None => Vec::new(),
+        None => (Vec::new(), Vec::new()),
     };
+    // A configuration's theta lists every joint of the object, including
+    // those held fixed (`"articulated": false`); keep the joints read.
+    for c in configurations.iter_mut().chain(eval.iter_mut()) {
+        if let Some(v) = &c.values
+            && v.len() != joints.len()
+            && !joints.is_empty()
+            && theta_index.iter().all(|&i| i < v.len())
+        {
+            c.values = Some(theta_index.iter().map(|&i| v[i]).collect());
+        }
+    }
     // Configurations without theta take their values from the joints.
     if !joints.is_empty() {
         for (list, eval_side) in [(&mut configurations, false), (&mut eval, true)] {
@@ -486,12 +497,14 @@ fn read_point_clouds(folder: &Path, config: &str) -> Result<Vec<SurfaceSamples>,
     Ok(out)
 }
 
+/// The articulated joints of `gt.json`, with the index of each one's value
+/// in a configuration's theta.
 fn parse_joints(
     gt_path: &Path,
     gt: &GtFile,
     train: &[Configuration],
     eval: &[Configuration],
-) -> Result<Vec<GtJoint>, DataError> {
+) -> Result<(Vec<GtJoint>, Vec<usize>), DataError> {
     let mut entries: Vec<(usize, &GtJointEntry)> = gt
         .joints
         .iter()
@@ -503,6 +516,7 @@ fn parse_joints(
         entries.sort_by_key(|(_, j)| j.index_in_theta);
     }
     let mut joints = Vec::new();
+    let mut indices = Vec::new();
     for (slot, (i, e)) in entries.into_iter().enumerate() {
         let name = e.name.clone().unwrap_or_else(|| format!("joint_{i}"));
         let bad = |m: String| DataError::invalid(gt_path, format!("joints[{i}] ({name:?}): {m}"));
@@ -520,6 +534,7 @@ fn parse_joints(
                 bad("no point on the axis (point_closest_to_object_center, point or origin)".into())
             })?;
         let index = e.index_in_theta.unwrap_or(slot);
+        indices.push(index);
         let from_configs = |configs: &[Configuration]| -> Option<Vec<f64>> {
             configs
                 .iter()
@@ -553,5 +568,5 @@ fn parse_joints(
             eval_values,
         });
     }
-    Ok(joints)
+    Ok((joints, indices))
 }

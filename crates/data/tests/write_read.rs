@@ -216,6 +216,44 @@ fn official_layout_written_by_hand_reads_back() {
     assert_eq!(scanned.unseen_eval().len(), 1);
 }
 
+/// A joint held fixed while rendering (`"articulated": false`) still has a
+/// value in every configuration's theta; the reader keeps the values of
+/// the joints it reads.
+#[test]
+fn official_theta_of_fixed_joints_is_dropped() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = small_dataset();
+    write_official(&ds, tmp.path());
+    let path = tmp.path().join("gt.json");
+    let mut gt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    // The fixed joint comes first in theta.
+    for list in ["train", "eval"] {
+        for c in gt[list].as_array_mut().unwrap() {
+            let v = c["theta"][0].clone();
+            c["theta"] = serde_json::json!([0.0, v]);
+        }
+    }
+    gt["joints"][0]["index_in_theta"] = 1.into();
+    let mut fixed = gt["joints"][0].clone();
+    fixed["name"] = "drawer_locked".into();
+    fixed["articulated"] = false.into();
+    fixed["index_in_theta"] = 0.into();
+    gt["joints"].as_array_mut().unwrap().insert(0, fixed);
+    std::fs::write(&path, serde_json::to_string(&gt).unwrap()).unwrap();
+    let back = read_dataset(tmp.path()).unwrap();
+    let gt = back.ground_truth.unwrap();
+    assert_eq!(gt.joints.len(), 1);
+    assert_eq!(gt.joints[0].name, "hinge");
+    let values: Vec<Vec<f64>> = back
+        .configurations
+        .iter()
+        .map(|c| c.values.clone().unwrap())
+        .collect();
+    assert_eq!(values, [vec![-0.5], vec![0.7]]);
+    assert_eq!(back.eval[0].values, Some(vec![0.1]));
+}
+
 fn entries(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap()

@@ -194,6 +194,9 @@ pub struct MotionMetrics {
     pub joints: Vec<JointMetrics>,
     /// Indices of the extra recovered joints.
     pub extra: Vec<usize>,
+    /// Indices of the recovered joints the fit flagged as weakly supported.
+    #[serde(default)]
+    pub weak: Vec<usize>,
 }
 
 /// Chamfer distances at one training configuration (scene units squared).
@@ -377,6 +380,9 @@ pub fn motion_metrics(truth: &[GtJoint], recovered: &[RecoveredJoint]) -> Motion
         position_error_mm: position_error.map(|p| p * 1e3),
         joints,
         extra,
+        weak: (0..recovered.len())
+            .filter(|&r| recovered[r].weak)
+            .collect(),
     }
 }
 
@@ -850,6 +856,9 @@ pub fn recognition_row(object: &str, variant: &str, seed: u64, m: &Metrics) -> S
     if !mo.count_correct {
         count = format!("**{count}**");
     }
+    if !mo.weak.is_empty() {
+        count.push_str(&format!(", {} weak", mo.weak.len()));
+    }
     let wrong: Vec<String> = mo
         .joints
         .iter()
@@ -1047,6 +1056,7 @@ mod tests {
             angles: vec![0.5, -0.5],
             confidence: 0.9,
             screw: 0,
+            weak: false,
         };
         let truth = [gt(JointType::Revolute, DVec3::Z)];
         let m = motion_metrics(

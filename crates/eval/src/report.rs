@@ -30,6 +30,9 @@ pub struct RecoveredJoint {
     pub confidence: f32,
     /// Index of the screw in the model; the joint moves part `screw + 1`.
     pub screw: usize,
+    /// Whether the fit flagged the joint's evidence as weak.
+    #[serde(default)]
+    pub weak: bool,
 }
 
 /// What the metrics read from a run's `report.json`.
@@ -101,6 +104,7 @@ pub fn joints_from_model(model: &Model, min_confidence: f32) -> Vec<RecoveredJoi
                     .collect(),
                 confidence: model.screws.gamma(j),
                 screw: j,
+                weak: false,
             }
         })
         .collect();

@@ -2,13 +2,15 @@
 //!
 //! The paper's pruning keeps every screw whose confidence and angle range
 //! clear a threshold. With a short schedule, parsimony has less time to push
-//! confidences down, and two kinds of extra screw survive: a duplicate of a
-//! real joint that holds part of its Gaussians, and a screw carrying a few
-//! Gaussians through a small motion. Both are visible as screws the images
-//! do not need: folding the screw's Gaussians into a parallel screw of the
-//! same type, or into the base, leaves the image loss almost unchanged. A
-//! real joint cannot be folded without a large loss increase, because its
-//! part moves visibly between configurations.
+//! confidences down, and extra screws survive: a duplicate of a real joint
+//! that holds part of its Gaussians, a screw carrying a few Gaussians
+//! through a small motion, and a screw carrying a fragment of another
+//! screw's part that is hidden in some configurations (so that where it
+//! goes there does not matter to the images). All are visible as screws the
+//! images do not need: handing the screw's Gaussians to another screw, or
+//! to the base, leaves the image loss almost unchanged. A real joint cannot
+//! be folded without a large loss increase, because its part moves visibly
+//! between configurations.
 //!
 //! So each screw is tried against every such target on a fixed set of
 //! training views, the cheapest fold is applied when its relative loss
@@ -16,6 +18,7 @@
 
 use crate::fit::target_rgb;
 use screwsplat_data::Dataset;
+use screwsplat_math::ScrewKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
 use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig, RenderError, ssim};
 use serde::{Deserialize, Serialize};
@@ -25,8 +28,9 @@ use serde::{Deserialize, Serialize};
 pub struct FoldConfig {
     /// Largest relative increase of the image loss a fold may cause.
     pub tolerance: f64,
-    /// Screws whose axes are further apart than this (degrees) are not
-    /// tried as targets of one another.
+    /// Screws of one type whose axes are within this angle (degrees) are
+    /// duplicates of one another: their folds agree at the median
+    /// configuration only.
     pub max_axis_deg: f64,
     /// Weight of D-SSIM in the loss.
     pub lambda_dssim: f32,
@@ -96,16 +100,48 @@ impl<'a> FoldViews<'a> {
         ropts: &ReplicateOptions,
         lambda: f32,
     ) -> Result<f64, RenderError> {
+        self.loss_of(model, None, raster, ropts, lambda)
+    }
+
+    /// The same loss over the views of configuration `only.0`, every
+    /// `only.1`-th of them, when given.
+    fn loss_of(
+        &self,
+        model: &Model,
+        only: Option<(usize, usize)>,
+        raster: &RasterConfig,
+        ropts: &ReplicateOptions,
+        lambda: f32,
+    ) -> Result<f64, RenderError> {
         let mut sum = 0.0;
+        let mut n = 0usize;
+        let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
+        let mut seen = 0usize;
         for (ci, fi, target) in &self.views {
+            if let Some((config, stride)) = only {
+                if *ci != config {
+                    continue;
+                }
+                seen += 1;
+                if !(seen - 1).is_multiple_of(stride.max(1)) {
+                    continue;
+                }
+            }
             let frame = &self.dataset.configurations[*ci].frames[*fi];
             let cam = frame.camera;
             let (w, h) = (
                 cam.intrinsics.width as usize,
                 cam.intrinsics.height as usize,
             );
-            let (gs, _, _) = replicate(&model.gaussians, &model.screws, &model.angles, *ci, ropts);
-            let out = CpuBackend.forward(&gs, &cam, raster)?;
+            // Views come grouped by configuration: one replication serves
+            // all the views of a configuration.
+            if replicated.as_ref().is_none_or(|(c, _)| c != ci) {
+                let (gs, _, _) =
+                    replicate(&model.gaussians, &model.screws, &model.angles, *ci, ropts);
+                replicated = Some((*ci, gs));
+            }
+            let gs = &replicated.as_ref().expect("replicated above").1;
+            let out = CpuBackend.forward(gs, &cam, raster)?;
             let rgb = &out.images.rgb;
             let l1 = rgb
                 .iter()
@@ -115,9 +151,89 @@ impl<'a> FoldViews<'a> {
                 / target.len().max(1) as f64;
             let s = ssim(rgb, target, w, h)? as f64;
             sum += (1.0 - lambda as f64) * l1 + lambda as f64 * (1.0 - s);
+            n += 1;
         }
-        Ok(sum / self.views.len().max(1) as f64)
+        Ok(sum / n.max(1) as f64)
     }
+}
+
+/// Every third fold view of a configuration is enough to place a part.
+const REVALUE_VIEW_STRIDE: usize = 3;
+/// Grid points over a full turn when a revolute value is searched (15
+/// degree steps; the joint refinement after pruning does the rest).
+const REVALUE_TURN_STEPS: usize = 24;
+/// Half-span and step of the grid of a prismatic value, scene units.
+const REVALUE_SLIDE: (f64, f64) = (0.3, 0.025);
+
+/// The values tried for a screw of `kind` at `value`, itself excluded.
+fn value_grid(kind: ScrewKind, value: f64) -> Vec<f64> {
+    match kind {
+        ScrewKind::Revolute => (1..REVALUE_TURN_STEPS)
+            .map(|i| {
+                let d = std::f64::consts::TAU * i as f64 / REVALUE_TURN_STEPS as f64;
+                value
+                    + if d > std::f64::consts::PI {
+                        d - std::f64::consts::TAU
+                    } else {
+                        d
+                    }
+            })
+            .collect(),
+        ScrewKind::Prismatic => {
+            let (span, step) = REVALUE_SLIDE;
+            let n = (span / step).round() as i64;
+            (-n..=n)
+                .filter(|&i| i != 0)
+                .map(|i| value + i as f64 * step)
+                .collect()
+        }
+    }
+}
+
+/// After screw `j` was folded into screw `t` (index `t` after the fold)
+/// agreeing at `agree`, `t`'s value is searched on a grid in every
+/// configuration where `j` moved away from its value at `agree`: there `j`
+/// may have shown what `t` put in the wrong place (a door that `t` swung
+/// into the cabinet in one configuration, where `j` showed it open), and
+/// with `j` gone only a new value of `t` can show it. A value moves when it
+/// lowers that configuration's loss.
+#[allow(clippy::too_many_arguments)]
+fn revalue_after_fold(
+    trial: &mut Model,
+    before: &Model,
+    j: usize,
+    t: usize,
+    agree: usize,
+    views: &FoldViews<'_>,
+    raster: &RasterConfig,
+    ropts: &ReplicateOptions,
+    lambda: f32,
+) -> Result<(), RenderError> {
+    let kind_j = before.screws.items[j].kind;
+    let moved = match kind_j {
+        ScrewKind::Revolute => REVALUE_TURN_STEPS as f64 / std::f64::consts::TAU,
+        ScrewKind::Prismatic => 1.0 / REVALUE_SLIDE.1,
+    };
+    let kind = trial.screws.items[t].kind;
+    let v_agree = before.angles.angle(agree, j);
+    for k in 0..trial.n_configs() {
+        // Only where j moved by more than a grid step.
+        if k == agree || (before.angles.angle(k, j) - v_agree).abs() * moved < 1.0 {
+            continue;
+        }
+        let only = Some((k, REVALUE_VIEW_STRIDE));
+        let current = trial.angles.angle(k, t);
+        let mut best = (views.loss_of(trial, only, raster, ropts, lambda)?, current);
+        for v in value_grid(kind, current) {
+            trial.angles.set_angle(k, t, v);
+            let loss = views.loss_of(trial, only, raster, ropts, lambda)?;
+            if loss < best.0 {
+                best = (loss, v);
+            }
+        }
+        trial.angles.set_angle(k, t, best.1);
+    }
+    Ok(())
 }
 
 /// The configuration holding screw `j`'s median angle.
@@ -134,20 +250,48 @@ fn median_config(model: &Model, j: usize) -> usize {
     order[(k - 1) / 2]
 }
 
-/// Every fold worth trying for screw `j`.
+/// The configuration where screw `j`'s value lies farthest from its value
+/// in `from`.
+fn farthest_config(model: &Model, j: usize, from: usize) -> usize {
+    let v0 = model.angles.angle(from, j);
+    (0..model.n_configs())
+        .max_by(|&a, &b| {
+            let (da, db) = (
+                (model.angles.angle(a, j) - v0).abs(),
+                (model.angles.angle(b, j) - v0).abs(),
+            );
+            da.total_cmp(&db).then(b.cmp(&a))
+        })
+        .unwrap_or(from)
+}
+
+/// Every fold worth trying for screw `j`: into the base at its median
+/// configuration; into a parallel screw of the same type (a duplicate);
+/// and into any other screw, agreeing either at the median configuration
+/// or at the one farthest from it. The last kind catches a fragment of a
+/// part that another screw moves, which got a screw of its own because it
+/// is hidden in some configurations (the screen of a lid seen from one
+/// side, with two configurations), whatever the two screws' types.
 fn candidates(model: &Model, j: usize, max_axis_deg: f64) -> Vec<FoldTarget> {
     let config = median_config(model, j);
+    let far = farthest_config(model, j, config);
     let mut out = vec![FoldTarget::Base { config }];
     let sj = model.screws.screw(j);
     let cos_min = max_axis_deg.to_radians().cos();
     for t in 0..model.screws.len() {
-        let s = &model.screws.items[t];
-        if t == j || s.kind != model.screws.items[j].kind {
+        if t == j {
             continue;
         }
+        let s = &model.screws.items[t];
         let st = model.screws.screw(t);
-        if st.direction().dot(sj.direction()).abs() >= cos_min {
-            out.push(FoldTarget::Screw { screw: t, config });
+        let duplicate = s.kind == model.screws.items[j].kind
+            && st.direction().dot(sj.direction()).abs() >= cos_min;
+        out.push(FoldTarget::Screw { screw: t, config });
+        if !duplicate && far != config {
+            out.push(FoldTarget::Screw {
+                screw: t,
+                config: far,
+            });
         }
     }
     out
@@ -190,6 +334,20 @@ pub fn fold_redundant(
                 if !trial.fold_screw(j, target) {
                     continue;
                 }
+                if let FoldTarget::Screw { screw, config } = target {
+                    let t = if screw > j { screw - 1 } else { screw };
+                    revalue_after_fold(
+                        &mut trial,
+                        model,
+                        j,
+                        t,
+                        config,
+                        views,
+                        raster,
+                        ropts,
+                        cfg.lambda_dssim,
+                    )?;
+                }
                 let loss = views.loss(&trial, raster, ropts, cfg.lambda_dssim)?;
                 *cost = cost.min(loss / before.max(1e-12) - 1.0);
                 if best.as_ref().is_none_or(|b| loss < b.0) {
@@ -212,5 +370,51 @@ pub fn fold_redundant(
                 return Ok(out);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::DVec3;
+    use screwsplat_math::Screw;
+    use screwsplat_model::{JointAngles, ScrewPrimitive, Screws};
+
+    #[test]
+    fn candidates_include_every_other_screw_and_agree_where_it_matters() {
+        let mut m = Model::init(10, 0.2, 0, 0, 3, 1, 0);
+        m.screws = Screws {
+            items: vec![
+                ScrewPrimitive::new(Screw::revolute(DVec3::Y, DVec3::ZERO), 0.9),
+                ScrewPrimitive::new(Screw::prismatic(DVec3::X), 0.9),
+                ScrewPrimitive::new(Screw::prismatic(DVec3::new(1.0, 0.1, 0.0)), 0.9),
+            ],
+        };
+        m.angles = JointAngles::for_screws(3, &m.screws);
+        for (k, v) in [0.0, 0.05, 0.2].into_iter().enumerate() {
+            m.angles.set_angle(k, 1, v);
+        }
+        let c = candidates(&m, 1, 30.0);
+        // Median configuration 1, farthest from it configuration 2.
+        assert_eq!(c[0], FoldTarget::Base { config: 1 });
+        // The parallel prismatic screw is a duplicate: median only.
+        assert!(c.contains(&FoldTarget::Screw {
+            screw: 2,
+            config: 1
+        }));
+        assert!(!c.contains(&FoldTarget::Screw {
+            screw: 2,
+            config: 2
+        }));
+        // The revolute screw is tried at both.
+        assert!(c.contains(&FoldTarget::Screw {
+            screw: 0,
+            config: 1
+        }));
+        assert!(c.contains(&FoldTarget::Screw {
+            screw: 0,
+            config: 2
+        }));
+        assert_eq!(c.len(), 4);
     }
 }

@@ -31,6 +31,30 @@ pub struct JointReport {
     pub screw: usize,
     /// Gaussians whose most probable part is this joint's part.
     pub gaussians: usize,
+    /// How clearly the images need this joint: the relative rise of the
+    /// image loss when its screw was folded away in the cheapest way at the
+    /// pruning step (`None` when folding did not run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fold_cost: Option<f64>,
+    /// Whether that evidence is weak (a fold cost below
+    /// [`WEAK_FOLD_COST`]): the joint may be an artefact of the fit.
+    #[serde(default)]
+    pub weak: bool,
+}
+
+/// Fold costs below this mark a joint as weakly supported. Measured at the
+/// pruning step: real joints cost +71 % to +788 % to fold, extra screws
+/// that survived the fold tolerance +24 % to +67 % (two configurations or
+/// 16 views of one side).
+pub const WEAK_FOLD_COST: f64 = 0.5;
+
+/// Sets each joint's fold cost and weak flag from the costs the fold
+/// search measured for the screws it kept (`kept_costs[screw]`).
+pub fn mark_evidence(joints: &mut [JointReport], kept_costs: &[f64]) {
+    for j in joints {
+        j.fold_cost = kept_costs.get(j.screw).copied().filter(|c| c.is_finite());
+        j.weak = j.fold_cost.is_some_and(|c| c < WEAK_FOLD_COST);
+    }
 }
 
 /// The report of a fit.
@@ -116,6 +140,8 @@ pub fn joints(model: &Model, min_confidence: f32) -> Vec<JointReport> {
                 confidence: model.screws.gamma(j),
                 screw: j,
                 gaussians: counts[j + 1],
+                fold_cost: None,
+                weak: false,
             }
         })
         .collect();
@@ -139,4 +165,41 @@ pub fn peak_memory_mib() -> f64 {
         })
         .map(|kb| kb / 1024.0)
         .unwrap_or(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn joints_the_images_barely_need_are_flagged_weak() {
+        let joint = |screw| JointReport {
+            kind: "revolute".into(),
+            axis: [0.0, 0.0, 1.0],
+            origin: [0.0; 3],
+            angles: vec![0.0, 1.0],
+            limits: [0.0, 1.0],
+            confidence: 0.9,
+            screw,
+            gaussians: 10,
+            fold_cost: None,
+            weak: false,
+        };
+        let mut j = vec![joint(2), joint(0), joint(1), joint(3)];
+        mark_evidence(&mut j, &[2.1, 0.3, f64::INFINITY]);
+        let got: Vec<(Option<f64>, bool)> = j.iter().map(|j| (j.fold_cost, j.weak)).collect();
+        // Screw 2 could not be folded (fixed confidence), screw 3 was never
+        // measured: neither is called weak.
+        assert_eq!(
+            got,
+            [
+                (None, false),
+                (Some(2.1), false),
+                (Some(0.3), true),
+                (None, false)
+            ]
+        );
+        let text = serde_json::to_string(&j[2]).unwrap();
+        assert!(text.contains("\"fold_cost\":0.3") && text.contains("\"weak\":true"));
+    }
 }

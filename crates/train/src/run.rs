@@ -50,7 +50,12 @@ fn save_checkpoint(t: &Trainer<'_>, dir: &Path, seconds: f64) -> Result<(), Trai
     let p = run_paths(dir);
     crate::adam::save_state(&p.optimizer, &t.optimizer, &t.stats)
         .map_err(|e| io_err(&p.optimizer, e))?;
-    let extra = serde_json::json!({"step": t.step, "seconds": seconds, "folds": t.folds, "pruned_invisible": t.pruned_invisible});
+    let extra = serde_json::json!({
+        "step": t.step,
+        "seconds": seconds,
+        "folds": t.folds,
+        "pruned_invisible": t.pruned_invisible,
+    });
     // The model is written last: a checkpoint counts once its model exists
     // and names the step the optimiser file was saved at.
     save_model(&p.checkpoint, &t.model, &extra).map_err(|e| io_err(&p.checkpoint, e))
@@ -209,9 +214,11 @@ fn report(
         .filter(|&i| t.model.dominant_part(i) == 0)
         .count();
     let log = read_log(&run_paths(&opts.run_dir).log).unwrap_or_default();
+    let mut recovered = joints(&t.model, t.config.min_confidence);
+    crate::report::mark_evidence(&mut recovered, &t.folds.kept_costs);
     RunReport {
         format: REPORT_FORMAT.into(),
-        joints: joints(&t.model, t.config.min_confidence),
+        joints: recovered,
         configurations: t
             .dataset
             .configurations
