@@ -1,0 +1,218 @@
+//! Folding on a scene built by hand: a door whose value in one
+//! configuration went wrong while an extra screw showed it there is folded
+//! into one screw with the right value.
+
+use glam::DVec3;
+use image::RgbaImage;
+use screwsplat_data::{Configuration, Dataset, Format, Frame};
+use screwsplat_math::{Camera, Intrinsics, Screw};
+use screwsplat_model::{
+    JointAngles, Model, PartGaussians, ReplicateOptions, ScrewPrimitive, Screws, replicate,
+};
+use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
+
+const DOOR_VALUES: [f64; 3] = [0.2, 0.5, 0.9];
+
+fn raster() -> RasterConfig {
+    RasterConfig {
+        background: [1.0; 3],
+        ..RasterConfig::default()
+    }
+}
+
+fn ropts() -> ReplicateOptions {
+    ReplicateOptions {
+        active_gamma: 0.1,
+        min_alpha: 1.0 / 255.0,
+        sh_degree: 0,
+    }
+}
+
+/// A grid of small opaque Gaussians on a rectangle in the plane `y = y0`,
+/// `x in x_range`, `z in z_range`, all belonging to `part` of `n_parts`.
+fn plate(
+    g: &mut PartGaussians,
+    x_range: (f32, f32),
+    y0: f32,
+    z_range: (f32, f32),
+    colour: [f32; 3],
+    part: usize,
+) {
+    let n = g.n_parts;
+    let step = 0.02;
+    let mut x = x_range.0;
+    while x <= x_range.1 + 1e-6 {
+        let mut z = z_range.0;
+        while z <= z_range.1 + 1e-6 {
+            let mut logits = vec![-30.0; n];
+            logits[part] = 30.0;
+            // SH DC from colour: c = 0.5 + C0 * dc.
+            let dc = colour.map(|c| (c - 0.5) / 0.282_094_8);
+            g.push(
+                [x, y0, z],
+                [1.0, 0.0, 0.0, 0.0],
+                [(0.012f32).ln(); 3],
+                3.0,
+                &dc,
+                &logits,
+            );
+            z += step;
+        }
+        x += step;
+    }
+}
+
+/// Base plate, door plate on screw 0 (a revolute hinge along z through the
+/// origin) and, when `extra`, a copy of the door on screw 1, a revolute
+/// screw about a far axis that swings it out of every view except in
+/// configuration 2.
+fn scene(extra: bool) -> Model {
+    let n_parts = if extra { 3 } else { 2 };
+    let mut g = PartGaussians::empty(1, n_parts);
+    plate(&mut g, (-0.2, 0.0), 0.0, (-0.1, 0.1), [0.2, 0.3, 0.8], 0);
+    plate(&mut g, (0.02, 0.2), 0.0, (-0.1, 0.1), [0.9, 0.5, 0.1], 1);
+    let door = ScrewPrimitive::new(Screw::revolute(DVec3::Z, DVec3::ZERO), 0.95);
+    let mut items = vec![door];
+    if extra {
+        // The door as it stands in configuration 2, in screw 1's rest pose.
+        let mut copy = PartGaussians::empty(1, n_parts);
+        plate(&mut copy, (0.02, 0.2), 0.0, (-0.1, 0.1), [0.9, 0.5, 0.1], 2);
+        let open = Screw::revolute(DVec3::Z, DVec3::ZERO).exp(DOOR_VALUES[2]);
+        for i in 0..copy.len() {
+            let p = DVec3::from_array(copy.means[i].map(f64::from));
+            copy.means[i] = open.transform_point(p).as_vec3().to_array();
+            let stride = copy.sh_coeffs * 3;
+            g.push(
+                copy.means[i],
+                copy.quats[i],
+                copy.log_scales[i],
+                copy.opacity_logits[i],
+                &copy.sh[i * stride..(i + 1) * stride],
+                &copy.part_logits[i * n_parts..(i + 1) * n_parts],
+            );
+        }
+        items.push(ScrewPrimitive::new(
+            Screw::revolute(DVec3::Z, DVec3::new(3.0, 0.0, 0.0)),
+            0.9,
+        ));
+    }
+    let screws = Screws { items };
+    let mut angles = JointAngles::for_screws(3, &screws);
+    for (k, v) in DOOR_VALUES.into_iter().enumerate() {
+        angles.set_angle(k, 0, v);
+        if extra {
+            angles.set_angle(k, 1, if k == 2 { 0.0 } else { 1.5 });
+        }
+    }
+    Model {
+        gaussians: g,
+        screws,
+        angles,
+        sh_degree: 0,
+    }
+}
+
+fn cameras() -> Vec<Camera> {
+    let k = Intrinsics {
+        fx: 60.0,
+        fy: 60.0,
+        cx: 32.0,
+        cy: 24.0,
+        width: 64,
+        height: 48,
+    };
+    (0..6)
+        .map(|i| {
+            let a = (i as f64 / 6.0 - 0.25) * std::f64::consts::PI;
+            Camera::look_at(k, DVec3::new(a.cos(), a.sin(), 0.5), DVec3::ZERO, DVec3::Z)
+        })
+        .collect()
+}
+
+/// Renders of `model` as a dataset.
+fn dataset(model: &Model) -> Dataset {
+    let cams = cameras();
+    let configurations = (0..3)
+        .map(|k| {
+            let (gs, _, _) = replicate(&model.gaussians, &model.screws, &model.angles, k, &ropts());
+            let frames = cams
+                .iter()
+                .enumerate()
+                .map(|(v, cam)| {
+                    let rgb = CpuBackend.forward(&gs, cam, &raster()).unwrap().images.rgb;
+                    let image = RgbaImage::from_fn(64, 48, |x, y| {
+                        let i = (y * 64 + x) as usize * 3;
+                        let c = |o: usize| (rgb[i + o].clamp(0.0, 1.0) * 255.0).round() as u8;
+                        image::Rgba([c(0), c(1), c(2), 255])
+                    });
+                    Frame {
+                        name: format!("image_{v:03}"),
+                        camera: *cam,
+                        image,
+                        mask: None,
+                        depth: None,
+                        segmentation: None,
+                    }
+                })
+                .collect();
+            Configuration {
+                name: k.to_string(),
+                values: Some(vec![DOOR_VALUES[k]]),
+                frames,
+            }
+        })
+        .collect();
+    Dataset {
+        source: "memory".into(),
+        format: Format::Memory,
+        configurations,
+        eval: Vec::new(),
+        ground_truth: None,
+    }
+}
+
+#[test]
+fn a_door_shown_by_another_screw_is_folded_back_with_its_value() {
+    let truth = scene(false);
+    let ds = dataset(&truth);
+    let views = FoldViews::new(&ds, 6);
+    let cfg = FoldConfig::default();
+    let loss = |m: &Model| {
+        views
+            .loss(m, &raster(), &ropts(), cfg.lambda_dssim)
+            .unwrap()
+    };
+    // The broken fit: the door screw swung the door to the wrong side in
+    // configuration 2, where the extra screw shows it.
+    let mut broken = scene(true);
+    broken.angles.set_angle(2, 0, -1.2);
+    let before = loss(&broken);
+    // Folding alone leaves the door at its wrong value in configuration 2.
+    let mut plain = broken.clone();
+    assert!(plain.fold_screw(
+        1,
+        screwsplat_model::FoldTarget::Screw {
+            screw: 0,
+            config: 0
+        }
+    ));
+    assert!(
+        loss(&plain) > before * (1.0 + cfg.tolerance),
+        "{} vs {before}",
+        loss(&plain)
+    );
+    let search = fold_redundant(&mut broken, &views, &raster(), &ropts(), &cfg).unwrap();
+    assert_eq!(search.applied.len(), 1, "{search:?}");
+    assert_eq!(broken.screws.len(), 1);
+    // The door's value in configuration 2 is back within a grid step.
+    let v2 = broken.angles.angle(2, 0);
+    assert!(
+        (v2 - DOOR_VALUES[2]).abs() < 8f64.to_radians(),
+        "value {v2}"
+    );
+    for k in 0..2 {
+        assert!((broken.angles.angle(k, 0) - DOOR_VALUES[k]).abs() < 1e-6);
+    }
+    assert!(loss(&broken) < before, "{} vs {before}", loss(&broken));
+}
