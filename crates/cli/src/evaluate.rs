@@ -229,7 +229,7 @@ pub fn eval(a: &EvalArgs) -> Result<()> {
 #[derive(clap::Args)]
 pub struct BenchArgs {
     /// `builtin` (every built-in object), `partnet` (every object under
-    /// --partnet-dir), or dataset / object paths.
+    /// --partnet-dir), built-in object names, or dataset / object paths.
     #[arg(long, num_args = 1.., required = true)]
     pub suite: Vec<String>,
     /// Folder for datasets, runs and the tables (`table.md`, `table.json`).
@@ -341,6 +341,14 @@ fn items(a: &BenchArgs) -> Result<Vec<Item>> {
                     });
                 }
             }
+            name if screwsplat_scene::builtin::BUILTIN_NAMES.contains(&name)
+                && !Path::new(name).exists() =>
+            {
+                out.push(Item {
+                    name: name.to_string(),
+                    source: Source::Object(name.to_string()),
+                });
+            }
             other => {
                 let p = PathBuf::from(other);
                 let name = p
@@ -367,7 +375,7 @@ fn items(a: &BenchArgs) -> Result<Vec<Item>> {
                     });
                 } else {
                     bail!(
-                        "{other} is neither a suite name (builtin, partnet) nor an existing path"
+                        "{other} is neither a suite name (builtin, partnet), a built-in object nor an existing path"
                     );
                 }
             }

@@ -100,15 +100,16 @@ impl<'a> FoldViews<'a> {
         ropts: &ReplicateOptions,
         lambda: f32,
     ) -> Result<f64, RenderError> {
-        self.loss_of(model, None, raster, ropts, lambda)
+        self.loss_of(model, None, 1, raster, ropts, lambda)
     }
 
-    /// The same loss over the views of configuration `only.0`, every
-    /// `only.1`-th of them, when given.
+    /// The same loss over every `stride`-th view of each configuration, of
+    /// configuration `only` alone when given.
     fn loss_of(
         &self,
         model: &Model,
-        only: Option<(usize, usize)>,
+        only: Option<usize>,
+        stride: usize,
         raster: &RasterConfig,
         ropts: &ReplicateOptions,
         lambda: f32,
@@ -116,16 +117,17 @@ impl<'a> FoldViews<'a> {
         let mut sum = 0.0;
         let mut n = 0usize;
         let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
-        let mut seen = 0usize;
+        let (mut seen, mut last) = (0usize, usize::MAX);
         for (ci, fi, target) in &self.views {
-            if let Some((config, stride)) = only {
-                if *ci != config {
-                    continue;
-                }
-                seen += 1;
-                if !(seen - 1).is_multiple_of(stride.max(1)) {
-                    continue;
-                }
+            if only.is_some_and(|c| c != *ci) {
+                continue;
+            }
+            if *ci != last {
+                (seen, last) = (0, *ci);
+            }
+            seen += 1;
+            if !(seen - 1).is_multiple_of(stride.max(1)) {
+                continue;
             }
             let frame = &self.dataset.configurations[*ci].frames[*fi];
             let cam = frame.camera;
@@ -158,10 +160,17 @@ impl<'a> FoldViews<'a> {
 }
 
 /// Every third fold view of a configuration is enough to place a part.
-const REVALUE_VIEW_STRIDE: usize = 3;
+const COARSE_VIEW_STRIDE: usize = 3;
+/// Values are searched after a fold only while at most this many screws
+/// are left, which bounds the search's cost.
+const REVALUE_MAX_SCREWS: usize = 6;
 /// Grid points over a full turn when a revolute value is searched (15
 /// degree steps; the joint refinement after pruning does the rest).
 const REVALUE_TURN_STEPS: usize = 24;
+/// Times the search narrows down around the best grid value, each time
+/// trying a third of the previous step on either side (15 degrees down to
+/// 0.6).
+const REVALUE_REFINEMENTS: usize = 3;
 /// Half-span and step of the grid of a prismatic value, scene units.
 const REVALUE_SLIDE: (f64, f64) = (0.3, 0.025);
 
@@ -190,8 +199,22 @@ fn value_grid(kind: ScrewKind, value: f64) -> Vec<f64> {
     }
 }
 
-/// After screw `j` was folded into screw `t` (index `t` after the fold)
-/// agreeing at `agree`, `t`'s value is searched on a grid in every
+/// The configurations where screw `j`'s value differs from its value at
+/// `agree` by at least a step of the value grid.
+fn moved_configs(model: &Model, j: usize, agree: usize) -> Vec<usize> {
+    let per_unit = match model.screws.items[j].kind {
+        ScrewKind::Revolute => REVALUE_TURN_STEPS as f64 / std::f64::consts::TAU,
+        ScrewKind::Prismatic => 1.0 / REVALUE_SLIDE.1,
+    };
+    let v = model.angles.angle(agree, j);
+    (0..model.n_configs())
+        .filter(|&k| k != agree && (model.angles.angle(k, j) - v).abs() * per_unit >= 1.0)
+        .collect()
+}
+
+/// After screw `j` was folded into screw `t` (index `t` after the fold;
+/// not a duplicate of `j`) agreeing at `agree`, `t`'s value is searched on
+/// a grid in every
 /// configuration where `j` moved away from its value at `agree`: there `j`
 /// may have shown what `t` put in the wrong place (a door that `t` swung
 /// into the cabinet in one configuration, where `j` showed it open), and
@@ -209,26 +232,37 @@ fn revalue_after_fold(
     ropts: &ReplicateOptions,
     lambda: f32,
 ) -> Result<(), RenderError> {
-    let kind_j = before.screws.items[j].kind;
-    let moved = match kind_j {
-        ScrewKind::Revolute => REVALUE_TURN_STEPS as f64 / std::f64::consts::TAU,
-        ScrewKind::Prismatic => 1.0 / REVALUE_SLIDE.1,
-    };
     let kind = trial.screws.items[t].kind;
-    let v_agree = before.angles.angle(agree, j);
-    for k in 0..trial.n_configs() {
-        // Only where j moved by more than a grid step.
-        if k == agree || (before.angles.angle(k, j) - v_agree).abs() * moved < 1.0 {
-            continue;
-        }
-        let only = Some((k, REVALUE_VIEW_STRIDE));
+    for k in moved_configs(before, j, agree) {
+        let only = Some(k);
+        let stride = COARSE_VIEW_STRIDE;
         let current = trial.angles.angle(k, t);
-        let mut best = (views.loss_of(trial, only, raster, ropts, lambda)?, current);
-        for v in value_grid(kind, current) {
+        let mut best = (
+            views.loss_of(trial, only, stride, raster, ropts, lambda)?,
+            current,
+        );
+        let try_value = |trial: &mut Model, v: f64, best: &mut (f64, f64)| {
             trial.angles.set_angle(k, t, v);
-            let loss = views.loss_of(trial, only, raster, ropts, lambda)?;
+            let loss = views.loss_of(trial, only, stride, raster, ropts, lambda)?;
             if loss < best.0 {
-                best = (loss, v);
+                *best = (loss, v);
+            }
+            Ok::<_, RenderError>(())
+        };
+        for v in value_grid(kind, current) {
+            try_value(trial, v, &mut best)?;
+        }
+        // Then narrow down around the best grid value, a third of the step
+        // at a time.
+        let mut step = match kind {
+            ScrewKind::Revolute => std::f64::consts::TAU / REVALUE_TURN_STEPS as f64,
+            ScrewKind::Prismatic => REVALUE_SLIDE.1,
+        };
+        for _ in 0..REVALUE_REFINEMENTS {
+            step /= 3.0;
+            let centre = best.1;
+            for v in [centre - step, centre + step] {
+                try_value(trial, v, &mut best)?;
             }
         }
         trial.angles.set_angle(k, t, best.1);
@@ -248,6 +282,41 @@ fn median_config(model: &Model, j: usize) -> usize {
             .then(a.cmp(&b))
     });
     order[(k - 1) / 2]
+}
+
+/// Revolute screws whose axis lines pass within this distance (scene
+/// units) of each other can be duplicates.
+const DUPLICATE_LINE_DISTANCE: f64 = 0.05;
+
+/// Whether screws `j` and `t` are duplicates: of one type, with axes within
+/// `max_axis_deg` of each other and, for revolute screws, axis lines
+/// within [`DUPLICATE_LINE_DISTANCE`]. Folding one into the other needs no
+/// search for new values.
+fn is_duplicate(model: &Model, j: usize, t: usize, max_axis_deg: f64) -> bool {
+    let (a, b) = (model.screws.screw(j), model.screws.screw(t));
+    let (da, db) = (a.direction(), b.direction());
+    if model.screws.items[j].kind != model.screws.items[t].kind
+        || da.dot(db).abs() < max_axis_deg.to_radians().cos()
+    {
+        return false;
+    }
+    match a.kind {
+        ScrewKind::Prismatic => true,
+        ScrewKind::Revolute => {
+            let (pa, pb) = (
+                a.point_nearest(glam::DVec3::ZERO),
+                b.point_nearest(glam::DVec3::ZERO),
+            );
+            let n = da.cross(db);
+            let d = pb - pa;
+            let dist = if n.length() < 1e-9 {
+                (d - da * d.dot(da)).length()
+            } else {
+                d.dot(n).abs() / n.length()
+            };
+            dist <= DUPLICATE_LINE_DISTANCE
+        }
+    }
 }
 
 /// The configuration where screw `j`'s value lies farthest from its value
@@ -276,16 +345,11 @@ fn candidates(model: &Model, j: usize, max_axis_deg: f64) -> Vec<FoldTarget> {
     let config = median_config(model, j);
     let far = farthest_config(model, j, config);
     let mut out = vec![FoldTarget::Base { config }];
-    let sj = model.screws.screw(j);
-    let cos_min = max_axis_deg.to_radians().cos();
     for t in 0..model.screws.len() {
         if t == j {
             continue;
         }
-        let s = &model.screws.items[t];
-        let st = model.screws.screw(t);
-        let duplicate = s.kind == model.screws.items[j].kind
-            && st.direction().dot(sj.direction()).abs() >= cos_min;
+        let duplicate = is_duplicate(model, j, t, max_axis_deg);
         out.push(FoldTarget::Screw { screw: t, config });
         if !duplicate && far != config {
             out.push(FoldTarget::Screw {
@@ -321,10 +385,14 @@ pub fn fold_redundant(
     if views.is_empty() {
         return Ok(out);
     }
+    let lambda = cfg.lambda_dssim;
     loop {
-        let before = views.loss(model, raster, ropts, cfg.lambda_dssim)?;
+        let before = views.loss(model, raster, ropts, lambda)?;
         let mut best: Option<(f64, usize, FoldTarget, Model)> = None;
         let mut costs = vec![f64::INFINITY; model.screws.len()];
+        // With many screws left the cheap folds (duplicates, static
+        // screws) go first; values are searched once few remain.
+        let search = model.screws.len() <= REVALUE_MAX_SCREWS;
         for (j, cost) in costs.iter_mut().enumerate() {
             if model.screws.items[j].fixed_confidence {
                 continue;
@@ -334,21 +402,16 @@ pub fn fold_redundant(
                 if !trial.fold_screw(j, target) {
                     continue;
                 }
-                if let FoldTarget::Screw { screw, config } = target {
+                if let FoldTarget::Screw { screw, config } = target
+                    && search
+                    && !is_duplicate(model, j, screw, cfg.max_axis_deg)
+                {
                     let t = if screw > j { screw - 1 } else { screw };
                     revalue_after_fold(
-                        &mut trial,
-                        model,
-                        j,
-                        t,
-                        config,
-                        views,
-                        raster,
-                        ropts,
-                        cfg.lambda_dssim,
+                        &mut trial, model, j, t, config, views, raster, ropts, lambda,
                     )?;
                 }
-                let loss = views.loss(&trial, raster, ropts, cfg.lambda_dssim)?;
+                let loss = views.loss(&trial, raster, ropts, lambda)?;
                 *cost = cost.min(loss / before.max(1e-12) - 1.0);
                 if best.as_ref().is_none_or(|b| loss < b.0) {
                     best = Some((loss, j, target, trial));

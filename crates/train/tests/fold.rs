@@ -211,8 +211,8 @@ fn a_door_shown_by_another_screw_is_folded_back_with_its_value() {
         (v2 - DOOR_VALUES[2]).abs() < 8f64.to_radians(),
         "value {v2}"
     );
-    for k in 0..2 {
-        assert!((broken.angles.angle(k, 0) - DOOR_VALUES[k]).abs() < 1e-6);
+    for (k, v) in DOOR_VALUES.iter().enumerate().take(2) {
+        assert!((broken.angles.angle(k, 0) - v).abs() < 1e-6);
     }
     assert!(loss(&broken) < before, "{} vs {before}", loss(&broken));
 }
