@@ -412,6 +412,10 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     if folds > 0 {
         println!("folded {folds} redundant screw(s) at the pruning step");
     }
+    let splits = rep.extra["splits"].as_array().map_or(0, |s| s.len());
+    if splits > 0 {
+        println!("split {splits} screw(s) carrying two parts at the pruning step");
+    }
     println!("recovered joints: {}", rep.joints.len());
     for (i, j) in rep.joints.iter().enumerate() {
         let evidence = match j.fold_cost {

@@ -438,6 +438,50 @@ impl Model {
     }
 }
 
+impl Model {
+    /// Gives the Gaussians of part `j + 1` for which `members` is true a
+    /// screw of their own: a copy of screw `j`, with its values, appended as
+    /// the last screw. Renders do not change until the two screws' values
+    /// differ. Used when one screw carries two parts that move differently.
+    /// Returns the new screw's index, or `None` (changing nothing) when `j`
+    /// is out of range or `members` does not hold one flag per Gaussian.
+    pub fn split_screw(&mut self, j: usize, members: &[bool]) -> Option<usize> {
+        let ns = self.screws.len();
+        let n = self.gaussians.len();
+        if j >= ns || members.len() != n {
+            return None;
+        }
+        let np = self.gaussians.n_parts;
+        let p = j + 1;
+        let old = std::mem::take(&mut self.gaussians.part_logits);
+        let mut logits = Vec::with_capacity(n * (np + 1));
+        for (row, &member) in old.chunks_exact(np).zip(members) {
+            let low = row.iter().copied().fold(f32::INFINITY, f32::min) - HARD_PART_MARGIN;
+            let start = logits.len();
+            logits.extend_from_slice(row);
+            if member {
+                logits[start + p] = low;
+                logits.push(row[p]);
+            } else {
+                logits.push(low);
+            }
+        }
+        self.gaussians.part_logits = logits;
+        self.gaussians.n_parts = np + 1;
+        let k = self.n_configs();
+        let mut raw = Vec::with_capacity(k * (ns + 1));
+        for c in 0..k {
+            raw.extend_from_slice(&self.angles.raw[c * ns..(c + 1) * ns]);
+            raw.push(self.angles.raw[c * ns + j]);
+        }
+        self.screws.items.push(self.screws.items[j]);
+        let mut angles = JointAngles::with_map(k, &self.screws.kinds(), self.angles.map());
+        angles.raw = raw;
+        self.angles = angles;
+        Some(ns)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -520,6 +564,39 @@ mod tests {
             let d = max_diff(b, &render(&m, k));
             assert!(d < 2e-3, "configuration {k} changed by {d}");
         }
+    }
+
+    #[test]
+    fn splitting_a_screw_changes_no_render_until_its_values_part() {
+        let mut m = one_hot_model();
+        mix_parts(&mut m);
+        let before: Vec<_> = (0..3).map(|k| render(&m, k)).collect();
+        // Half of the revolute screw's part, by position, goes to the copy.
+        let members: Vec<bool> = (0..m.gaussians.len())
+            .map(|i| m.dominant_part(i) == 1 && m.gaussians.means[i][0] > 0.0)
+            .collect();
+        let moved = members.iter().filter(|&&b| b).count();
+        assert!(moved > 10, "only {moved} Gaussians to move");
+        let mut split = m.clone();
+        assert_eq!(split.split_screw(0, &members), Some(2));
+        split.gaussians.validate().unwrap();
+        assert_eq!(split.screws.len(), 3);
+        assert_eq!(split.gaussians.n_parts, 4);
+        for (i, &member) in members.iter().enumerate() {
+            let want = if member { 3 } else { m.dominant_part(i) };
+            assert_eq!(split.dominant_part(i), want, "Gaussian {i}");
+        }
+        for (k, b) in before.iter().enumerate() {
+            assert_eq!(split.angles.angle(k, 2), m.angles.angle(k, 0));
+            let d = max_diff(b, &render(&split, k));
+            assert!(d < 1e-4, "configuration {k} changed by {d}");
+        }
+        // Moving the copy moves only its half.
+        split.angles.set_angle(1, 2, m.angles.angle(1, 0) + 0.4);
+        assert!(max_diff(&before[1], &render(&split, 1)) > 0.05);
+        assert!(max_diff(&before[0], &render(&split, 0)) < 1e-4);
+        assert_eq!(split.split_screw(3, &members), None);
+        assert_eq!(split.split_screw(0, &members[1..]), None);
     }
 
     #[test]

@@ -104,8 +104,19 @@ pub struct TrainConfig {
     /// to the base or to a parallel screw of the same type while the image
     /// loss rises by at most this fraction; 0 turns it off and keeps the
     /// official pruning alone.
-    #[arg(long, default_value_t = 0.15, help_heading = "Screws")]
+    #[arg(long, default_value_t = 0.15, value_parser = non_negative, help_heading = "Screws")]
     pub fold_tolerance: f64,
+    /// After the fold search, split each screw whose part moves as two (two
+    /// drawers that one slide took over): the part is cut in two by
+    /// position and the halves get their own values, kept when the image
+    /// loss falls by more than `--split-gain`.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set, help_heading = "Screws")]
+    #[serde(default)]
+    pub split_parts: bool,
+    /// Smallest relative loss decrease for which a split is kept.
+    #[arg(long, default_value_t = 0.05, value_parser = non_negative, help_heading = "Screws")]
+    #[serde(default = "five_hundredths")]
+    pub split_gain: f64,
     /// Training views per configuration on which a fold's loss is measured.
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
     pub fold_views: usize,
@@ -181,6 +192,8 @@ impl Default for TrainConfig {
             motion_lr_scale: None,
             angle_lr_scale: None,
             joint_refine: true,
+            split_parts: false,
+            split_gain: 0.05,
             refine_lr_start: 1.0,
             refine_lr_end: 0.01,
             angle_map: AngleMap::Linear,
@@ -196,6 +209,22 @@ fn one() -> f32 {
 
 fn one_hundredth() -> f32 {
     0.01
+}
+
+fn five_hundredths() -> f64 {
+    0.05
+}
+
+/// A finite number at or above zero, for relative loss changes.
+fn non_negative(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{s} must be a finite number at or above 0"))
+    }
 }
 
 /// Steps of the paper's schedule.
@@ -279,6 +308,15 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn relative_loss_flags_reject_negative_and_non_finite_values() {
+        assert_eq!(non_negative("0.05"), Ok(0.05));
+        assert_eq!(non_negative("0"), Ok(0.0));
+        for bad in ["-0.1", "nan", "inf", "x"] {
+            assert!(non_negative(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn paper_schedule_is_unscaled_and_fast_is_proportional() {

@@ -108,6 +108,8 @@ pub struct Trainer<'a> {
     window: Window,
     /// Redundant screws folded at the pruning step.
     pub folds: crate::redundancy::FoldSearch,
+    /// Screws split at the pruning step, in order.
+    pub splits: Vec<crate::split::SplitDecision>,
     /// Invisible Gaussians removed at the pruning step.
     pub pruned_invisible: usize,
 }
@@ -215,6 +217,7 @@ impl<'a> Trainer<'a> {
             backend: CpuBackend,
             window: Window::default(),
             folds: Default::default(),
+            splits: Vec::new(),
             pruned_invisible: 0,
         })
     }
@@ -462,6 +465,10 @@ impl<'a> Trainer<'a> {
                     ..Default::default()
                 };
                 let ropts = self.replicate_options();
+                let render_err = |e: screwsplat_render::RenderError| TrainError::Render {
+                    step: done,
+                    message: e.to_string(),
+                };
                 self.folds = crate::redundancy::fold_redundant(
                     &mut self.model,
                     &views,
@@ -469,10 +476,27 @@ impl<'a> Trainer<'a> {
                     &ropts,
                     &cfg,
                 )
-                .map_err(|e| TrainError::Render {
-                    step: done,
-                    message: e.to_string(),
-                })?;
+                .map_err(render_err)?;
+                if self.config.split_parts {
+                    self.splits = crate::split::split_merged(
+                        &mut self.model,
+                        &views,
+                        &self.raster,
+                        &ropts,
+                        self.config.split_gain,
+                        cfg.lambda_dssim,
+                        self.config.revolute_screws + self.config.prismatic_screws,
+                    )
+                    .map_err(render_err)?;
+                    // Copies are appended in order: their cost follows.
+                    let costs = &mut self.folds.kept_costs;
+                    for d in &self.splits {
+                        if let Some(c) = costs.get_mut(d.screw) {
+                            *c = c.min(d.gain);
+                        }
+                        costs.push(d.gain);
+                    }
+                }
             }
             if self.config.joint_refine {
                 // Screws and joint values keep moving from here; each one is

@@ -10,6 +10,7 @@ pub mod log;
 pub mod redundancy;
 pub mod report;
 pub mod run;
+pub mod split;
 
 pub use config::{Preset, Schedule, Spawn, TrainConfig};
 pub use fit::{StepInfo, TrainError, Trainer};

@@ -13,7 +13,8 @@
 //! between configurations.
 //!
 //! So each screw is tried against every such target on a fixed set of
-//! training views, the cheapest fold is applied when its relative loss
+//! training views (screened on a third of them, the cheapest measured on
+//! all), the cheapest fold is applied when its relative loss
 //! increase is below a tolerance, and this repeats until no fold is cheap.
 
 use crate::fit::target_rgb;
@@ -105,7 +106,7 @@ impl<'a> FoldViews<'a> {
 
     /// The same loss over every `stride`-th view of each configuration, of
     /// configuration `only` alone when given.
-    fn loss_of(
+    pub(crate) fn loss_of(
         &self,
         model: &Model,
         only: Option<usize>,
@@ -160,7 +161,12 @@ impl<'a> FoldViews<'a> {
 }
 
 /// Every third fold view of a configuration is enough to place a part.
-const COARSE_VIEW_STRIDE: usize = 3;
+pub(crate) const COARSE_VIEW_STRIDE: usize = 3;
+/// How many folds of one screw are measured on every fold view: all are
+/// screened on every [`COARSE_VIEW_STRIDE`]-th view first, because
+/// measuring every fold on every view is where the time went with many
+/// screws left.
+const SHORTLIST: usize = 2;
 /// Values are searched after a fold only while at most this many screws
 /// are left, which bounds the search's cost.
 const REVALUE_MAX_SCREWS: usize = 6;
@@ -232,42 +238,59 @@ fn revalue_after_fold(
     ropts: &ReplicateOptions,
     lambda: f32,
 ) -> Result<(), RenderError> {
-    let kind = trial.screws.items[t].kind;
     for k in moved_configs(before, j, agree) {
-        let only = Some(k);
-        let stride = COARSE_VIEW_STRIDE;
-        let current = trial.angles.angle(k, t);
-        let mut best = (
-            views.loss_of(trial, only, stride, raster, ropts, lambda)?,
-            current,
-        );
-        let try_value = |trial: &mut Model, v: f64, best: &mut (f64, f64)| {
-            trial.angles.set_angle(k, t, v);
-            let loss = views.loss_of(trial, only, stride, raster, ropts, lambda)?;
-            if loss < best.0 {
-                *best = (loss, v);
-            }
-            Ok::<_, RenderError>(())
-        };
-        for v in value_grid(kind, current) {
-            try_value(trial, v, &mut best)?;
-        }
-        // Then narrow down around the best grid value, a third of the step
-        // at a time.
-        let mut step = match kind {
-            ScrewKind::Revolute => std::f64::consts::TAU / REVALUE_TURN_STEPS as f64,
-            ScrewKind::Prismatic => REVALUE_SLIDE.1,
-        };
-        for _ in 0..REVALUE_REFINEMENTS {
-            step /= 3.0;
-            let centre = best.1;
-            for v in [centre - step, centre + step] {
-                try_value(trial, v, &mut best)?;
-            }
-        }
-        trial.angles.set_angle(k, t, best.1);
+        search_value(trial, k, t, views, raster, ropts, lambda)?;
     }
     Ok(())
+}
+
+/// Moves screw `t`'s value in configuration `k` to the best of a grid
+/// around it (a full turn in 15-degree steps, or +-0.3 in 0.025 steps),
+/// narrowed down around the best, judged by configuration `k`'s loss on a
+/// third of the views. Returns that loss.
+pub(crate) fn search_value(
+    trial: &mut Model,
+    k: usize,
+    t: usize,
+    views: &FoldViews<'_>,
+    raster: &RasterConfig,
+    ropts: &ReplicateOptions,
+    lambda: f32,
+) -> Result<f64, RenderError> {
+    let kind = trial.screws.items[t].kind;
+    let only = Some(k);
+    let stride = COARSE_VIEW_STRIDE;
+    let current = trial.angles.angle(k, t);
+    let mut best = (
+        views.loss_of(trial, only, stride, raster, ropts, lambda)?,
+        current,
+    );
+    let try_value = |trial: &mut Model, v: f64, best: &mut (f64, f64)| {
+        trial.angles.set_angle(k, t, v);
+        let loss = views.loss_of(trial, only, stride, raster, ropts, lambda)?;
+        if loss < best.0 {
+            *best = (loss, v);
+        }
+        Ok::<_, RenderError>(())
+    };
+    for v in value_grid(kind, current) {
+        try_value(trial, v, &mut best)?;
+    }
+    // Then narrow down around the best grid value, a third of the step at
+    // a time.
+    let mut step = match kind {
+        ScrewKind::Revolute => std::f64::consts::TAU / REVALUE_TURN_STEPS as f64,
+        ScrewKind::Prismatic => REVALUE_SLIDE.1,
+    };
+    for _ in 0..REVALUE_REFINEMENTS {
+        step /= 3.0;
+        let centre = best.1;
+        for v in [centre - step, centre + step] {
+            try_value(trial, v, &mut best)?;
+        }
+    }
+    trial.angles.set_angle(k, t, best.1);
+    Ok(best.0)
 }
 
 /// The configuration holding screw `j`'s median angle.
@@ -369,6 +392,9 @@ pub struct FoldSearch {
     /// For every screw left (in its final order), the relative loss
     /// increase of its cheapest fold: how clearly the images need it.
     pub kept_costs: Vec<f64>,
+    /// Wall-clock seconds the search took.
+    #[serde(default)]
+    pub seconds: f64,
 }
 
 /// Folds screws the images do not need, cheapest first, until every fold
@@ -381,6 +407,7 @@ pub fn fold_redundant(
     ropts: &ReplicateOptions,
     cfg: &FoldConfig,
 ) -> Result<FoldSearch, RenderError> {
+    let started = std::time::Instant::now();
     let mut out = FoldSearch::default();
     if views.is_empty() {
         return Ok(out);
@@ -397,6 +424,9 @@ pub fn fold_redundant(
             if model.screws.items[j].fixed_confidence {
                 continue;
             }
+            // Every fold is screened on a third of the views; only the
+            // screw's cheapest few are measured on all of them.
+            let mut shortlist: Vec<(f64, FoldTarget, Model)> = Vec::new();
             for target in candidates(model, j, cfg.max_axis_deg) {
                 let mut trial = model.clone();
                 if !trial.fold_screw(j, target) {
@@ -411,6 +441,15 @@ pub fn fold_redundant(
                         &mut trial, model, j, t, config, views, raster, ropts, lambda,
                     )?;
                 }
+                let coarse =
+                    views.loss_of(&trial, None, COARSE_VIEW_STRIDE, raster, ropts, lambda)?;
+                let at = shortlist.partition_point(|(l, _, _)| *l <= coarse);
+                if at < SHORTLIST {
+                    shortlist.insert(at, (coarse, target, trial));
+                    shortlist.truncate(SHORTLIST);
+                }
+            }
+            for (_, target, trial) in shortlist {
                 let loss = views.loss(&trial, raster, ropts, lambda)?;
                 *cost = cost.min(loss / before.max(1e-12) - 1.0);
                 if best.as_ref().is_none_or(|b| loss < b.0) {
@@ -430,6 +469,7 @@ pub fn fold_redundant(
             }
             _ => {
                 out.kept_costs = costs;
+                out.seconds = started.elapsed().as_secs_f64();
                 return Ok(out);
             }
         }

@@ -54,6 +54,7 @@ fn save_checkpoint(t: &Trainer<'_>, dir: &Path, seconds: f64) -> Result<(), Trai
         "step": t.step,
         "seconds": seconds,
         "folds": t.folds,
+        "splits": t.splits,
         "pruned_invisible": t.pruned_invisible,
     });
     // The model is written last: a checkpoint counts once its model exists
@@ -103,6 +104,7 @@ pub fn fit(
         t.step = extra["step"].as_u64().unwrap_or(0);
         seconds_before = extra["seconds"].as_f64().unwrap_or(0.0);
         t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
+        t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
         t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
         resumed_at = Some(t.step);
         TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
@@ -243,6 +245,7 @@ fn report(
             "schedule": t.schedule,
             "resumed_at": resumed_at,
             "folds": t.folds,
+            "splits": t.splits,
             "pruned_invisible": t.pruned_invisible,
         }),
     }

@@ -1,6 +1,7 @@
-//! Folding on a scene built by hand: a door whose value in one
-//! configuration went wrong while an extra screw showed it there is folded
-//! into one screw with the right value.
+//! Folding and splitting on scenes built by hand: a door whose value in
+//! one configuration went wrong while an extra screw showed it there is
+//! folded into one screw with the right value; two drawers that one slide
+//! carried are split apart, each with its own values.
 
 use glam::DVec3;
 use image::RgbaImage;
@@ -11,6 +12,7 @@ use screwsplat_model::{
 };
 use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
 use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
+use screwsplat_train::split::split_merged;
 
 const DOOR_VALUES: [f64; 3] = [0.2, 0.5, 0.9];
 
@@ -132,6 +134,12 @@ fn cameras() -> Vec<Camera> {
 
 /// Renders of `model` as a dataset.
 fn dataset(model: &Model) -> Dataset {
+    let values: Vec<Vec<f64>> = DOOR_VALUES.iter().map(|v| vec![*v]).collect();
+    dataset_with(model, &values)
+}
+
+/// Renders of `model` as a dataset whose configurations hold `values`.
+fn dataset_with(model: &Model, values: &[Vec<f64>]) -> Dataset {
     let cams = cameras();
     let configurations = (0..3)
         .map(|k| {
@@ -158,7 +166,7 @@ fn dataset(model: &Model) -> Dataset {
                 .collect();
             Configuration {
                 name: k.to_string(),
-                values: Some(vec![DOOR_VALUES[k]]),
+                values: Some(values[k].clone()),
                 frames,
             }
         })
@@ -215,4 +223,108 @@ fn a_door_shown_by_another_screw_is_folded_back_with_its_value() {
         assert!((broken.angles.angle(k, 0) - v).abs() < 1e-6);
     }
     assert!(loss(&broken) < before, "{} vs {before}", loss(&broken));
+}
+
+/// The default split gain of `fit`.
+const MIN_GAIN: f64 = 0.05;
+
+/// Values of the two drawers in the three configurations.
+const DRAWER_VALUES: [[f64; 2]; 3] = [[0.0, 0.1], [0.06, 0.0], [0.12, 0.05]];
+
+/// A base plate and two drawer fronts side by side, sliding along z:
+/// with `merged` both on one screw (at the first drawer's values), else
+/// each on its own.
+fn drawers(merged: bool) -> Model {
+    let n_parts = if merged { 2 } else { 3 };
+    let mut g = PartGaussians::empty(1, n_parts);
+    plate(&mut g, (-0.2, 0.0), 0.0, (-0.08, 0.08), [0.2, 0.3, 0.8], 0);
+    plate(&mut g, (0.02, 0.2), 0.0, (-0.06, 0.06), [0.9, 0.5, 0.1], 1);
+    let second = if merged { 1 } else { 2 };
+    plate(
+        &mut g,
+        (0.24, 0.42),
+        0.0,
+        (-0.06, 0.06),
+        [0.1, 0.8, 0.3],
+        second,
+    );
+    let slide = ScrewPrimitive::new(Screw::prismatic(DVec3::Z), 0.95);
+    let items = if merged {
+        vec![slide]
+    } else {
+        vec![slide, slide]
+    };
+    let screws = Screws { items };
+    let mut angles = JointAngles::for_screws(3, &screws);
+    for (k, v) in DRAWER_VALUES.iter().enumerate() {
+        for (j, value) in v.iter().take(screws.len()).enumerate() {
+            angles.set_angle(k, j, *value);
+        }
+    }
+    Model {
+        gaussians: g,
+        screws,
+        angles,
+        sh_degree: 0,
+    }
+}
+
+#[test]
+fn two_drawers_on_one_slide_are_split_with_their_own_values() {
+    let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| v.to_vec()).collect();
+    let ds = dataset_with(&drawers(false), &values);
+    let views = FoldViews::new(&ds, 6);
+    let cfg = FoldConfig::default();
+    let mut merged = drawers(true);
+    let splits = split_merged(
+        &mut merged,
+        &views,
+        &raster(),
+        &ropts(),
+        MIN_GAIN,
+        cfg.lambda_dssim,
+        16,
+    )
+    .unwrap();
+    assert_eq!(splits.len(), 1, "{splits:?}");
+    assert_eq!(merged.screws.len(), 2);
+    assert!(splits[0].gain > MIN_GAIN && splits[0].loss_after < splits[0].loss_before);
+    // Which screw holds which drawer: the copy took one half by position.
+    let right_on_copy = (0..merged.gaussians.len())
+        .find(|&i| merged.gaussians.means[i][0] > 0.22)
+        .map(|i| merged.dominant_part(i) == 2)
+        .unwrap();
+    for (k, v) in DRAWER_VALUES.iter().enumerate() {
+        let (left, right) = if right_on_copy { (0, 1) } else { (1, 0) };
+        for (j, want) in [(left, v[0]), (right, v[1])] {
+            let got = merged.angles.angle(k, j);
+            assert!(
+                (got - want).abs() < 0.01,
+                "config {k} screw {j}: {got} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn one_rigid_part_is_not_split() {
+    // Both fronts on one slide in the truth as well.
+    let truth = drawers(true);
+    let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| vec![v[0]]).collect();
+    let ds = dataset_with(&truth, &values);
+    let views = FoldViews::new(&ds, 6);
+    let cfg = FoldConfig::default();
+    let mut model = truth.clone();
+    let splits = split_merged(
+        &mut model,
+        &views,
+        &raster(),
+        &ropts(),
+        MIN_GAIN,
+        cfg.lambda_dssim,
+        16,
+    )
+    .unwrap();
+    assert!(splits.is_empty(), "{splits:?}");
+    assert_eq!(model, truth);
 }
