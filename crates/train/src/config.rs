@@ -110,7 +110,8 @@ pub struct TrainConfig {
     /// drawers that one slide took over): the part is cut in two by
     /// position and the halves get their own values, kept when the image
     /// loss falls by more than `--split-gain`.
-    #[arg(long, default_value_t = false, action = clap::ArgAction::Set, help_heading = "Screws")]
+    /// `false` keeps the fold search alone.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
     #[serde(default)]
     pub split_parts: bool,
     /// Smallest relative loss decrease for which a split is kept.
@@ -192,7 +193,7 @@ impl Default for TrainConfig {
             motion_lr_scale: None,
             angle_lr_scale: None,
             joint_refine: true,
-            split_parts: false,
+            split_parts: true,
             split_gain: 0.05,
             refine_lr_start: 1.0,
             refine_lr_end: 0.01,
