@@ -12,7 +12,7 @@ use screwsplat_model::{
 };
 use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
 use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
-use screwsplat_train::split::split_merged;
+use screwsplat_train::split::{SplitDecision, split_merged};
 
 const DOOR_VALUES: [f64; 3] = [0.2, 0.5, 0.9];
 
@@ -269,15 +269,13 @@ fn drawers(merged: bool) -> Model {
     }
 }
 
-#[test]
-fn two_drawers_on_one_slide_are_split_with_their_own_values() {
-    let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| v.to_vec()).collect();
-    let ds = dataset_with(&drawers(false), &values);
-    let views = FoldViews::new(&ds, 6);
+/// The splits `fit` would make on `model` with the default settings,
+/// measured on six views per configuration of `ds`.
+fn split_on(model: &mut Model, ds: &Dataset) -> Vec<SplitDecision> {
+    let views = FoldViews::new(ds, 6);
     let cfg = FoldConfig::default();
-    let mut merged = drawers(true);
-    let splits = split_merged(
-        &mut merged,
+    split_merged(
+        model,
         &views,
         &raster(),
         &ropts(),
@@ -285,7 +283,15 @@ fn two_drawers_on_one_slide_are_split_with_their_own_values() {
         cfg.lambda_dssim,
         16,
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn two_drawers_on_one_slide_are_split_with_their_own_values() {
+    let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| v.to_vec()).collect();
+    let ds = dataset_with(&drawers(false), &values);
+    let mut merged = drawers(true);
+    let splits = split_on(&mut merged, &ds);
     assert_eq!(splits.len(), 1, "{splits:?}");
     assert_eq!(merged.screws.len(), 2);
     assert!(splits[0].gain > MIN_GAIN && splits[0].loss_after < splits[0].loss_before);
@@ -312,19 +318,8 @@ fn one_rigid_part_is_not_split() {
     let truth = drawers(true);
     let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| vec![v[0]]).collect();
     let ds = dataset_with(&truth, &values);
-    let views = FoldViews::new(&ds, 6);
-    let cfg = FoldConfig::default();
     let mut model = truth.clone();
-    let splits = split_merged(
-        &mut model,
-        &views,
-        &raster(),
-        &ropts(),
-        MIN_GAIN,
-        cfg.lambda_dssim,
-        16,
-    )
-    .unwrap();
+    let splits = split_on(&mut model, &ds);
     assert!(splits.is_empty(), "{splits:?}");
     assert_eq!(model, truth);
 }
