@@ -216,15 +216,33 @@ fn five_hundredths() -> f64 {
     0.05
 }
 
+impl TrainConfig {
+    /// Checks the relative loss changes, which a config.json read back on
+    /// resume brings without the command line's checks.
+    pub fn check(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("fold_tolerance", self.fold_tolerance),
+            ("split_gain", self.split_gain),
+        ] {
+            finite_non_negative(v).map_err(|e| format!("{name}: {e}"))?;
+        }
+        Ok(())
+    }
+}
+
 /// A finite number at or above zero, for relative loss changes.
 fn non_negative(s: &str) -> Result<f64, String> {
     let v: f64 = s
         .parse()
         .map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    finite_non_negative(v)
+}
+
+fn finite_non_negative(v: f64) -> Result<f64, String> {
     if v.is_finite() && v >= 0.0 {
         Ok(v)
     } else {
-        Err(format!("{s} must be a finite number at or above 0"))
+        Err(format!("{v} must be a finite number at or above 0"))
     }
 }
 
@@ -309,6 +327,15 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_with_a_negative_split_gain_is_refused() {
+        let mut c = TrainConfig::default();
+        assert_eq!(c.check(), Ok(()));
+        c.split_gain = -0.1;
+        let e = c.check().unwrap_err();
+        assert!(e.starts_with("split_gain"), "{e}");
+    }
 
     #[test]
     fn relative_loss_flags_reject_negative_and_non_finite_values() {

@@ -77,6 +77,7 @@ pub fn fit(
     if opts.resume {
         let text = std::fs::read_to_string(&p.config).map_err(|e| io_err(&p.config, e))?;
         config = serde_json::from_str(&text).map_err(|e| io_err(&p.config, e))?;
+        config.check().map_err(|e| io_err(&p.config, e))?;
     } else if p.checkpoint.exists() && !opts.force {
         return Err(TrainError::Io(format!(
             "{} already holds a run (use --resume to continue it or --force to start over)",
