@@ -406,11 +406,20 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
         "fit: {} steps in {:.0} s, {} Gaussians, training PSNR {:.2} dB, peak memory {:.0} MiB",
         rep.iterations, rep.seconds, rep.gaussians, rep.train_psnr, rep.peak_memory_mib
     );
-    let folds = rep.extra["folds"]["applied"]
-        .as_array()
-        .map_or(0, |f| f.len());
+    let applied = rep.extra["folds"]["applied"].as_array();
+    let folds = applied.map_or(0, |f| f.len());
+    let refitted = applied.map_or(0, |f| {
+        f.iter()
+            .filter(|d| d["refit_steps"].as_u64().unwrap_or(0) > 0)
+            .count()
+    });
     if folds > 0 {
-        println!("folded {folds} redundant screw(s) at the pruning step");
+        let after = if refitted > 0 {
+            format!(" ({refitted} of them hidden in a configuration, judged after a refit)")
+        } else {
+            String::new()
+        };
+        println!("folded {folds} redundant screw(s) at the pruning step{after}");
     }
     let splits = rep.extra["splits"].as_array().map_or(0, |s| s.len());
     if splits > 0 {

@@ -70,6 +70,14 @@ fn errors_are_clear() {
     assert!(!ok && err.contains("/no/such/dataset"), "{err}");
     let (ok, _, err) = screwsplat(&["synth", "teapot", "--out", "x"]);
     assert!(!ok && err.contains("laptop"), "{err}");
+    for (flag, bad) in [("--refit-steps", "100001"), ("--split-gain", "-1")] {
+        let arg = format!("{flag}={bad}");
+        let (ok, _, err) = screwsplat(&["fit", "/no/such/dataset", "--out", "x", &arg]);
+        assert!(
+            !ok && err.contains(flag) && err.contains(bad),
+            "{flag} {bad}: {err}"
+        );
+    }
 }
 
 #[test]

@@ -118,6 +118,21 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.05, value_parser = non_negative, help_heading = "Screws")]
     #[serde(default = "five_hundredths")]
     pub split_gain: f64,
+    /// After the fold search and the splits, each screw whose cheapest fold
+    /// cost between `--fold-tolerance` and the weak mark (50 %) gets its
+    /// cheapest folds tried again after this many training steps, with the
+    /// unfolded model trained as long for comparison: a screw that only
+    /// hides a face that one configuration never shows (the screen of a lid
+    /// nearly closed) is folded once the Gaussians around it have adapted.
+    /// 0 turns it off.
+    #[arg(
+        long,
+        default_value_t = 300,
+        value_parser = clap::value_parser!(u64).range(0..=MAX_REFIT_STEPS),
+        help_heading = "Screws"
+    )]
+    #[serde(default)]
+    pub refit_steps: u64,
     /// Training views per configuration on which a fold's loss is measured.
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
     pub fold_views: usize,
@@ -195,6 +210,7 @@ impl Default for TrainConfig {
             joint_refine: true,
             split_parts: true,
             split_gain: 0.05,
+            refit_steps: 300,
             refine_lr_start: 1.0,
             refine_lr_end: 0.01,
             angle_map: AngleMap::Linear,
@@ -212,6 +228,10 @@ fn one_hundredth() -> f32 {
     0.01
 }
 
+/// Most training steps a fold may be given before it is judged: each
+/// weak screw's folds cost that many steps apiece.
+pub const MAX_REFIT_STEPS: u64 = 100_000;
+
 fn five_hundredths() -> f64 {
     0.05
 }
@@ -225,6 +245,12 @@ impl TrainConfig {
             ("split_gain", self.split_gain),
         ] {
             finite_non_negative(v).map_err(|e| format!("{name}: {e}"))?;
+        }
+        if self.refit_steps > MAX_REFIT_STEPS {
+            return Err(format!(
+                "refit_steps: {} is above the most allowed, {MAX_REFIT_STEPS}",
+                self.refit_steps
+            ));
         }
         Ok(())
     }
@@ -335,6 +361,18 @@ mod tests {
         c.split_gain = -0.1;
         let e = c.check().unwrap_err();
         assert!(e.starts_with("split_gain"), "{e}");
+    }
+
+    #[test]
+    fn a_config_with_too_many_refit_steps_is_refused() {
+        let mut c = TrainConfig {
+            refit_steps: MAX_REFIT_STEPS,
+            ..TrainConfig::default()
+        };
+        assert_eq!(c.check(), Ok(()));
+        c.refit_steps = MAX_REFIT_STEPS + 1;
+        let e = c.check().unwrap_err();
+        assert!(e.starts_with("refit_steps"), "{e}");
     }
 
     #[test]

@@ -5,6 +5,7 @@ use crate::adam::{Frozen, Grads, Group, LearningRates, ModelOptimizer};
 use crate::config::{Schedule, Spawn, TrainConfig};
 use crate::densify::{DensifyConfig, DensifyStats, densify_and_prune, reset_opacity};
 use crate::log::LogRecord;
+use crate::report::WEAK_FOLD_COST;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -498,18 +499,155 @@ impl<'a> Trainer<'a> {
                     }
                 }
             }
-            if self.config.joint_refine {
-                // Screws and joint values keep moving from here; each one is
-                // fitted to its own part's Gaussians only.
-                self.model.harden_parts();
+            if self.config.refit_steps > 0
+                && self.config.fold_tolerance > 0.0
+                && self.config.spawn.is_none()
+            {
+                let started = Instant::now();
+                self.refit_folds()?;
+                self.folds.refit_seconds = started.elapsed().as_secs_f64();
             }
-            self.optimizer.reset_screw_state(&self.model);
-            for g in [Group::Means, Group::Quats, Group::Opacity] {
-                self.optimizer.zero_moments(g);
-            }
+            settle_after_prune(
+                &mut self.model,
+                &mut self.optimizer,
+                self.config.joint_refine,
+            );
             self.stats = DensifyStats::new(self.model.gaussians.len());
         }
         Ok(())
+    }
+
+    /// The second look at weakly supported screws (`refit_steps`): the
+    /// screws whose cheapest fold cost lies between the fold tolerance and
+    /// [`WEAK_FOLD_COST`] are taken most hidden first (the smallest share
+    /// of their largest coverage in some configuration); each one's
+    /// shortlisted folds are trained for `refit_steps` steps from here, as
+    /// is the unfolded model, and the first screw whose cheapest trained
+    /// fold is within the tolerance of the unfolded model's loss is folded;
+    /// then the search repeats. The fold search judges a fold with every
+    /// Gaussian where it was, so it overstates the cost of folding a screw
+    /// that only hides a face one configuration never shows: once folded,
+    /// that face sits behind its part, and a few steps make the part
+    /// opaque over it.
+    fn refit_folds(&mut self) -> Result<(), TrainError> {
+        let done = self.step;
+        let render_err = |e: screwsplat_render::RenderError| TrainError::Render {
+            step: done,
+            message: e.to_string(),
+        };
+        let views = crate::redundancy::FoldViews::new(self.dataset, self.config.fold_views);
+        let cfg = crate::redundancy::FoldConfig {
+            tolerance: self.config.fold_tolerance,
+            lambda_dssim: self.config.lambda_dssim,
+            ..Default::default()
+        };
+        let ropts = self.replicate_options();
+        loop {
+            let coverage = views
+                .part_coverage(&self.model, &self.raster, &ropts)
+                .map_err(render_err)?;
+            let costs = &self.folds.kept_costs;
+            let mut suspects: Vec<(f64, usize)> = (0..self.model.screws.len())
+                .filter(|&j| {
+                    let c = costs.get(j).copied().unwrap_or(f64::INFINITY);
+                    !self.model.screws.items[j].fixed_confidence
+                        && c > cfg.tolerance
+                        && c < WEAK_FOLD_COST
+                })
+                .map(|j| (hidden_share(&coverage[j]), j))
+                .collect();
+            if suspects.is_empty() {
+                return Ok(());
+            }
+            // The most hidden first: folding a real part into a screw that
+            // only hides a face could be as cheap once trained (each then
+            // shows one configuration), but not the other way round first.
+            suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let before = self.refit_loss(self.model.clone(), &views, &ropts)?;
+            let search = crate::redundancy::searches_values(&self.model);
+            let mut applied = false;
+            for (_, j) in suspects {
+                let list = crate::redundancy::shortlist(
+                    &self.model,
+                    j,
+                    search,
+                    &views,
+                    &self.raster,
+                    &ropts,
+                    &cfg,
+                )
+                .map_err(render_err)?;
+                let mut best: Option<(f64, screwsplat_model::FoldTarget, Model)> = None;
+                for (_, target, trial) in list {
+                    let loss = self.refit_loss(trial.clone(), &views, &ropts)?;
+                    if best.as_ref().is_none_or(|b| loss < b.0) {
+                        best = Some((loss, target, trial));
+                    }
+                }
+                if let Some((loss, target, trial)) = best
+                    && loss <= before * (1.0 + cfg.tolerance)
+                {
+                    self.folds.applied.push(crate::redundancy::FoldDecision {
+                        screw: j,
+                        target,
+                        loss_before: before,
+                        loss_after: loss,
+                        refit_steps: self.config.refit_steps,
+                    });
+                    if j < self.folds.kept_costs.len() {
+                        self.folds.kept_costs.remove(j);
+                    }
+                    self.model = trial;
+                    applied = true;
+                    break;
+                }
+            }
+            if !applied {
+                return Ok(());
+            }
+        }
+    }
+
+    /// The fold views' loss of `model` after `refit_steps` training steps
+    /// from the current step, in a copy of this run (same frames, same
+    /// optimiser state); infinite when the copy's training diverges.
+    fn refit_loss(
+        &self,
+        mut model: Model,
+        views: &crate::redundancy::FoldViews<'_>,
+        ropts: &ReplicateOptions,
+    ) -> Result<f64, TrainError> {
+        let mut optimizer = self.optimizer.clone();
+        settle_after_prune(&mut model, &mut optimizer, self.config.joint_refine);
+        let mut copy = Trainer {
+            dataset: self.dataset,
+            config: self.config.clone(),
+            schedule: self.schedule.clone(),
+            stats: DensifyStats::new(model.gaussians.len()),
+            model,
+            optimizer,
+            step: self.step,
+            raster: self.raster,
+            frames: self.frames.clone(),
+            backend: CpuBackend,
+            window: Window::default(),
+            folds: Default::default(),
+            splits: Vec::new(),
+            pruned_invisible: 0,
+        };
+        for _ in 0..self.config.refit_steps {
+            match copy.step_once() {
+                Ok(_) => {}
+                Err(TrainError::NonFinite { .. }) => return Ok(f64::INFINITY),
+                Err(e) => return Err(e),
+            }
+        }
+        views
+            .loss(&copy.model, &copy.raster, ropts, self.config.lambda_dssim)
+            .map_err(|e| TrainError::Render {
+                step: self.step,
+                message: e.to_string(),
+            })
     }
 
     /// Confident screws as a short string, e.g. `r0 p9`.
@@ -569,6 +707,33 @@ impl<'a> Trainer<'a> {
         };
         self.window = Window::default();
         rec
+    }
+}
+
+/// How hidden a part is: its smallest coverage over the configurations as
+/// a share of its largest (0 for a part out of sight in some
+/// configuration, as a screw that only hides a face carries it).
+fn hidden_share(coverage: &[f64]) -> f64 {
+    let most = coverage.iter().cloned().fold(0.0, f64::max);
+    if most <= 0.0 {
+        return 0.0;
+    }
+    coverage.iter().cloned().fold(f64::INFINITY, f64::min) / most
+}
+
+/// What follows the structural changes of the pruning step: with joint
+/// refinement, every Gaussian goes to its most probable part alone; the
+/// screw state is re-created for the screws left, and the moments of the
+/// means, rotations and opacities start again, as the official code does.
+fn settle_after_prune(model: &mut Model, optimizer: &mut ModelOptimizer, joint_refine: bool) {
+    if joint_refine {
+        // Screws and joint values keep moving from here; each one is
+        // fitted to its own part's Gaussians only.
+        model.harden_parts();
+    }
+    optimizer.reset_screw_state(model);
+    for g in [Group::Means, Group::Quats, Group::Opacity] {
+        optimizer.zero_moments(g);
     }
 }
 

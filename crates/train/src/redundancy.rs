@@ -21,7 +21,7 @@ use crate::fit::target_rgb;
 use screwsplat_data::Dataset;
 use screwsplat_math::ScrewKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
-use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig, RenderError, ssim};
+use screwsplat_render::{CpuBackend, Labels, RasterBackend, RasterConfig, RenderError, ssim};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the fold search.
@@ -58,6 +58,11 @@ pub struct FoldDecision {
     pub loss_before: f64,
     /// Loss after the fold.
     pub loss_after: f64,
+    /// Training steps given to both models before the two losses were
+    /// measured: 0 for the fold search, more for a fold that was only
+    /// judged after the Gaussians could adapt to it ([`crate::fit`]).
+    #[serde(default)]
+    pub refit_steps: u64,
 }
 
 /// The measured views with their targets composited over white.
@@ -157,6 +162,54 @@ impl<'a> FoldViews<'a> {
             n += 1;
         }
         Ok(sum / n.max(1) as f64)
+    }
+}
+
+impl FoldViews<'_> {
+    /// How much each screw's part shows in each configuration: the sum of
+    /// its blending weights over every [`COARSE_VIEW_STRIDE`]-th fold view
+    /// (visible pixels), `[screw][configuration]`.
+    pub(crate) fn part_coverage(
+        &self,
+        model: &Model,
+        raster: &RasterConfig,
+        ropts: &ReplicateOptions,
+    ) -> Result<Vec<Vec<f64>>, RenderError> {
+        let ns = model.screws.len();
+        let mut out = vec![vec![0.0; model.n_configs()]; ns];
+        let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
+        let (mut seen, mut last) = (0usize, usize::MAX);
+        for (ci, fi, _) in &self.views {
+            if *ci != last {
+                (seen, last) = (0, *ci);
+            }
+            seen += 1;
+            if !(seen - 1).is_multiple_of(COARSE_VIEW_STRIDE) {
+                continue;
+            }
+            if replicated.as_ref().is_none_or(|(c, _)| c != ci) {
+                let (mut gs, map, _) =
+                    replicate(&model.gaussians, &model.screws, &model.angles, *ci, ropts);
+                gs.labels = Some(Labels {
+                    ids: map.part,
+                    count: ns + 1,
+                });
+                replicated = Some((*ci, gs));
+            }
+            let gs = &replicated.as_ref().expect("replicated above").1;
+            let cam = self.dataset.configurations[*ci].frames[*fi].camera;
+            let img = CpuBackend.forward(gs, &cam, raster)?.images;
+            let n = img.width as usize * img.height as usize;
+            if let Some(w) = img.label_weights {
+                for (j, o) in out.iter_mut().enumerate() {
+                    o[*ci] += w[(j + 1) * n..(j + 2) * n]
+                        .iter()
+                        .map(|&v| v as f64)
+                        .sum::<f64>();
+                }
+            }
+        }
+        Ok(out)
     }
 }
 
@@ -384,6 +437,52 @@ fn candidates(model: &Model, j: usize, max_axis_deg: f64) -> Vec<FoldTarget> {
     out
 }
 
+/// Screw `j`'s cheapest folds, at most [`SHORTLIST`] of them, each with
+/// its loss on every [`COARSE_VIEW_STRIDE`]-th view and the folded model.
+/// With `search`, a fold into a screw that is not a duplicate searches that
+/// screw's values where `j` moved ([`revalue_after_fold`]).
+pub(crate) fn shortlist(
+    model: &Model,
+    j: usize,
+    search: bool,
+    views: &FoldViews<'_>,
+    raster: &RasterConfig,
+    ropts: &ReplicateOptions,
+    cfg: &FoldConfig,
+) -> Result<Vec<(f64, FoldTarget, Model)>, RenderError> {
+    let lambda = cfg.lambda_dssim;
+    let mut shortlist: Vec<(f64, FoldTarget, Model)> = Vec::new();
+    for target in candidates(model, j, cfg.max_axis_deg) {
+        let mut trial = model.clone();
+        if !trial.fold_screw(j, target) {
+            continue;
+        }
+        if let FoldTarget::Screw { screw, config } = target
+            && search
+            && !is_duplicate(model, j, screw, cfg.max_axis_deg)
+        {
+            let t = if screw > j { screw - 1 } else { screw };
+            revalue_after_fold(
+                &mut trial, model, j, t, config, views, raster, ropts, lambda,
+            )?;
+        }
+        let coarse = views.loss_of(&trial, None, COARSE_VIEW_STRIDE, raster, ropts, lambda)?;
+        let at = shortlist.partition_point(|(l, _, _)| *l <= coarse);
+        if at < SHORTLIST {
+            shortlist.insert(at, (coarse, target, trial));
+            shortlist.truncate(SHORTLIST);
+        }
+    }
+    Ok(shortlist)
+}
+
+/// Whether a fold into all screws but `j` may search values: with many
+/// screws left the cheap folds (duplicates, static screws) go first, and
+/// values are searched once few remain.
+pub(crate) fn searches_values(model: &Model) -> bool {
+    model.screws.len() <= REVALUE_MAX_SCREWS
+}
+
 /// What [`fold_redundant`] did and measured.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FoldSearch {
@@ -395,6 +494,10 @@ pub struct FoldSearch {
     /// Wall-clock seconds the search took.
     #[serde(default)]
     pub seconds: f64,
+    /// Wall-clock seconds the second look at weak screws took
+    /// (`refit_steps`), after the search.
+    #[serde(default)]
+    pub refit_seconds: f64,
 }
 
 /// Folds screws the images do not need, cheapest first, until every fold
@@ -417,38 +520,12 @@ pub fn fold_redundant(
         let before = views.loss(model, raster, ropts, lambda)?;
         let mut best: Option<(f64, usize, FoldTarget, Model)> = None;
         let mut costs = vec![f64::INFINITY; model.screws.len()];
-        // With many screws left the cheap folds (duplicates, static
-        // screws) go first; values are searched once few remain.
-        let search = model.screws.len() <= REVALUE_MAX_SCREWS;
+        let search = searches_values(model);
         for (j, cost) in costs.iter_mut().enumerate() {
             if model.screws.items[j].fixed_confidence {
                 continue;
             }
-            // Every fold is screened on a third of the views; only the
-            // screw's cheapest few are measured on all of them.
-            let mut shortlist: Vec<(f64, FoldTarget, Model)> = Vec::new();
-            for target in candidates(model, j, cfg.max_axis_deg) {
-                let mut trial = model.clone();
-                if !trial.fold_screw(j, target) {
-                    continue;
-                }
-                if let FoldTarget::Screw { screw, config } = target
-                    && search
-                    && !is_duplicate(model, j, screw, cfg.max_axis_deg)
-                {
-                    let t = if screw > j { screw - 1 } else { screw };
-                    revalue_after_fold(
-                        &mut trial, model, j, t, config, views, raster, ropts, lambda,
-                    )?;
-                }
-                let coarse =
-                    views.loss_of(&trial, None, COARSE_VIEW_STRIDE, raster, ropts, lambda)?;
-                let at = shortlist.partition_point(|(l, _, _)| *l <= coarse);
-                if at < SHORTLIST {
-                    shortlist.insert(at, (coarse, target, trial));
-                    shortlist.truncate(SHORTLIST);
-                }
-            }
+            let shortlist = shortlist(model, j, search, views, raster, ropts, cfg)?;
             for (_, target, trial) in shortlist {
                 let loss = views.loss(&trial, raster, ropts, lambda)?;
                 *cost = cost.min(loss / before.max(1e-12) - 1.0);
@@ -464,6 +541,7 @@ pub fn fold_redundant(
                     target,
                     loss_before: before,
                     loss_after: loss,
+                    refit_steps: 0,
                 });
                 *model = trial;
             }
