@@ -118,13 +118,13 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.05, value_parser = non_negative, help_heading = "Screws")]
     #[serde(default = "five_hundredths")]
     pub split_gain: f64,
-    /// After the fold search and the splits, each screw whose cheapest fold
-    /// cost between `--fold-tolerance` and the weak mark (50 %) gets its
-    /// cheapest folds tried again after this many training steps, with the
-    /// unfolded model trained as long for comparison: a screw that only
-    /// hides a face that one configuration never shows (the screen of a lid
-    /// nearly closed) is folded once the Gaussians around it have adapted.
-    /// 0 turns it off.
+    /// After the fold search and the splits, the screws whose cheapest fold
+    /// costs between `--fold-tolerance` and the weak mark (50 %), most
+    /// hidden first, get their cheapest folds judged again after this many
+    /// training steps, against the unfolded model trained as long: a screw
+    /// that only hides a face one configuration never shows (the screen of
+    /// a nearly closed lid) is folded once the Gaussians around it have
+    /// adapted. 0 turns it off.
     #[arg(
         long,
         default_value_t = 300,
