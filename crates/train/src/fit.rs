@@ -498,14 +498,11 @@ impl<'a> Trainer<'a> {
                         costs.push(d.gain);
                     }
                 }
-            }
-            if self.config.refit_steps > 0
-                && self.config.fold_tolerance > 0.0
-                && self.config.spawn.is_none()
-            {
-                let started = Instant::now();
-                self.refit_folds()?;
-                self.folds.refit_seconds = started.elapsed().as_secs_f64();
+                if self.config.refit_steps > 0 {
+                    let started = Instant::now();
+                    self.refit_folds(&views, &cfg, &ropts)?;
+                    self.folds.refit_seconds = started.elapsed().as_secs_f64();
+                }
             }
             settle_after_prune(
                 &mut self.model,
@@ -529,22 +526,20 @@ impl<'a> Trainer<'a> {
     /// that only hides a face one configuration never shows: once folded,
     /// that face sits behind its part, and a few steps make the part
     /// opaque over it.
-    fn refit_folds(&mut self) -> Result<(), TrainError> {
+    fn refit_folds(
+        &mut self,
+        views: &crate::redundancy::FoldViews<'_>,
+        cfg: &crate::redundancy::FoldConfig,
+        ropts: &ReplicateOptions,
+    ) -> Result<(), TrainError> {
         let done = self.step;
         let render_err = |e: screwsplat_render::RenderError| TrainError::Render {
             step: done,
             message: e.to_string(),
         };
-        let views = crate::redundancy::FoldViews::new(self.dataset, self.config.fold_views);
-        let cfg = crate::redundancy::FoldConfig {
-            tolerance: self.config.fold_tolerance,
-            lambda_dssim: self.config.lambda_dssim,
-            ..Default::default()
-        };
-        let ropts = self.replicate_options();
         loop {
             let coverage = views
-                .part_coverage(&self.model, &self.raster, &ropts)
+                .part_coverage(&self.model, &self.raster, ropts)
                 .map_err(render_err)?;
             let costs = &self.folds.kept_costs;
             let mut suspects: Vec<(f64, usize)> = (0..self.model.screws.len())
@@ -563,7 +558,7 @@ impl<'a> Trainer<'a> {
             // only hides a face could be as cheap once trained (each then
             // shows one configuration), but not the other way round first.
             suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            let before = self.refit_loss(self.model.clone(), &views, &ropts)?;
+            let before = self.refit_loss(self.model.clone(), views, ropts)?;
             let search = crate::redundancy::searches_values(&self.model);
             let mut applied = false;
             for (_, j) in suspects {
@@ -571,15 +566,15 @@ impl<'a> Trainer<'a> {
                     &self.model,
                     j,
                     search,
-                    &views,
+                    views,
                     &self.raster,
-                    &ropts,
-                    &cfg,
+                    ropts,
+                    cfg,
                 )
                 .map_err(render_err)?;
                 let mut best: Option<(f64, screwsplat_model::FoldTarget, Model)> = None;
                 for (_, target, trial) in list {
-                    let loss = self.refit_loss(trial.clone(), &views, &ropts)?;
+                    let loss = self.refit_loss(trial.clone(), views, ropts)?;
                     if best.as_ref().is_none_or(|b| loss < b.0) {
                         best = Some((loss, target, trial));
                     }
