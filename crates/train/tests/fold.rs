@@ -4,66 +4,23 @@
 //! carried are split apart, each with its own values.
 
 use glam::DVec3;
-use image::RgbaImage;
-use screwsplat_data::{Configuration, Dataset, Format, Frame};
+use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, Intrinsics, Screw};
-use screwsplat_model::{
-    JointAngles, Model, PartGaussians, ReplicateOptions, ScrewPrimitive, Screws, replicate,
-};
-use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
 use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
 use screwsplat_train::split::{SplitDecision, split_merged};
 
+mod common;
+use common::{Plate, plate, raster, rendered, ropts};
+
 const DOOR_VALUES: [f64; 3] = [0.2, 0.5, 0.9];
 
-fn raster() -> RasterConfig {
-    RasterConfig {
-        background: [1.0; 3],
-        ..RasterConfig::default()
-    }
-}
-
-fn ropts() -> ReplicateOptions {
-    ReplicateOptions {
-        active_gamma: 0.1,
-        min_alpha: 1.0 / 255.0,
-        sh_degree: 0,
-    }
-}
-
-/// A grid of small opaque Gaussians on a rectangle in the plane `y = y0`,
-/// `x in x_range`, `z in z_range`, all belonging to `part` of `n_parts`.
-fn plate(
-    g: &mut PartGaussians,
-    x_range: (f32, f32),
-    y0: f32,
-    z_range: (f32, f32),
-    colour: [f32; 3],
-    part: usize,
-) {
-    let n = g.n_parts;
-    let step = 0.02;
-    let mut x = x_range.0;
-    while x <= x_range.1 + 1e-6 {
-        let mut z = z_range.0;
-        while z <= z_range.1 + 1e-6 {
-            let mut logits = vec![-30.0; n];
-            logits[part] = 30.0;
-            // SH DC from colour: c = 0.5 + C0 * dc.
-            let dc = colour.map(|c| (c - 0.5) / 0.282_094_8);
-            g.push(
-                [x, y0, z],
-                [1.0, 0.0, 0.0, 0.0],
-                [(0.012f32).ln(); 3],
-                3.0,
-                &dc,
-                &logits,
-            );
-            z += step;
-        }
-        x += step;
-    }
-}
+/// The plates of these scenes: opaque Gaussians 2 cm apart.
+const PLATE: Plate = Plate {
+    step: 0.02,
+    scale: 0.012,
+    opacity_logit: 3.0,
+};
 
 /// Base plate, door plate on screw 0 (a revolute hinge along z through the
 /// origin) and, when `extra`, a copy of the door on screw 1, a revolute
@@ -72,14 +29,38 @@ fn plate(
 fn scene(extra: bool) -> Model {
     let n_parts = if extra { 3 } else { 2 };
     let mut g = PartGaussians::empty(1, n_parts);
-    plate(&mut g, (-0.2, 0.0), 0.0, (-0.1, 0.1), [0.2, 0.3, 0.8], 0);
-    plate(&mut g, (0.02, 0.2), 0.0, (-0.1, 0.1), [0.9, 0.5, 0.1], 1);
+    plate(
+        &mut g,
+        (-0.2, 0.0),
+        0.0,
+        (-0.1, 0.1),
+        [0.2, 0.3, 0.8],
+        PLATE,
+        0,
+    );
+    plate(
+        &mut g,
+        (0.02, 0.2),
+        0.0,
+        (-0.1, 0.1),
+        [0.9, 0.5, 0.1],
+        PLATE,
+        1,
+    );
     let door = ScrewPrimitive::new(Screw::revolute(DVec3::Z, DVec3::ZERO), 0.95);
     let mut items = vec![door];
     if extra {
         // The door as it stands in configuration 2, in screw 1's rest pose.
         let mut copy = PartGaussians::empty(1, n_parts);
-        plate(&mut copy, (0.02, 0.2), 0.0, (-0.1, 0.1), [0.9, 0.5, 0.1], 2);
+        plate(
+            &mut copy,
+            (0.02, 0.2),
+            0.0,
+            (-0.1, 0.1),
+            [0.9, 0.5, 0.1],
+            PLATE,
+            2,
+        );
         let open = Screw::revolute(DVec3::Z, DVec3::ZERO).exp(DOOR_VALUES[2]);
         for i in 0..copy.len() {
             let p = DVec3::from_array(copy.means[i].map(f64::from));
@@ -140,44 +121,7 @@ fn dataset(model: &Model) -> Dataset {
 
 /// Renders of `model` as a dataset whose configurations hold `values`.
 fn dataset_with(model: &Model, values: &[Vec<f64>]) -> Dataset {
-    let cams = cameras();
-    let configurations = (0..3)
-        .map(|k| {
-            let (gs, _, _) = replicate(&model.gaussians, &model.screws, &model.angles, k, &ropts());
-            let frames = cams
-                .iter()
-                .enumerate()
-                .map(|(v, cam)| {
-                    let rgb = CpuBackend.forward(&gs, cam, &raster()).unwrap().images.rgb;
-                    let image = RgbaImage::from_fn(64, 48, |x, y| {
-                        let i = (y * 64 + x) as usize * 3;
-                        let c = |o: usize| (rgb[i + o].clamp(0.0, 1.0) * 255.0).round() as u8;
-                        image::Rgba([c(0), c(1), c(2), 255])
-                    });
-                    Frame {
-                        name: format!("image_{v:03}"),
-                        camera: *cam,
-                        image,
-                        mask: None,
-                        depth: None,
-                        segmentation: None,
-                    }
-                })
-                .collect();
-            Configuration {
-                name: k.to_string(),
-                values: Some(values[k].clone()),
-                frames,
-            }
-        })
-        .collect();
-    Dataset {
-        source: "memory".into(),
-        format: Format::Memory,
-        configurations,
-        eval: Vec::new(),
-        ground_truth: None,
-    }
+    rendered(model, &cameras(), values, false)
 }
 
 #[test]
@@ -237,8 +181,24 @@ const DRAWER_VALUES: [[f64; 2]; 3] = [[0.0, 0.1], [0.06, 0.0], [0.12, 0.05]];
 fn drawers(merged: bool) -> Model {
     let n_parts = if merged { 2 } else { 3 };
     let mut g = PartGaussians::empty(1, n_parts);
-    plate(&mut g, (-0.2, 0.0), 0.0, (-0.08, 0.08), [0.2, 0.3, 0.8], 0);
-    plate(&mut g, (0.02, 0.2), 0.0, (-0.06, 0.06), [0.9, 0.5, 0.1], 1);
+    plate(
+        &mut g,
+        (-0.2, 0.0),
+        0.0,
+        (-0.08, 0.08),
+        [0.2, 0.3, 0.8],
+        PLATE,
+        0,
+    );
+    plate(
+        &mut g,
+        (0.02, 0.2),
+        0.0,
+        (-0.06, 0.06),
+        [0.9, 0.5, 0.1],
+        PLATE,
+        1,
+    );
     let second = if merged { 1 } else { 2 };
     plate(
         &mut g,
@@ -246,6 +206,7 @@ fn drawers(merged: bool) -> Model {
         0.0,
         (-0.06, 0.06),
         [0.1, 0.8, 0.3],
+        PLATE,
         second,
     );
     let slide = ScrewPrimitive::new(Screw::prismatic(DVec3::Z), 0.95);

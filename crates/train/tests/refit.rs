@@ -4,16 +4,15 @@
 //! although folding it right away costs more than the fold tolerance.
 
 use glam::DVec3;
-use image::RgbaImage;
-use screwsplat_data::{Configuration, Dataset, Format, Frame};
+use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, Intrinsics, Screw};
-use screwsplat_model::{
-    JointAngles, Model, PartGaussians, ReplicateOptions, ScrewPrimitive, Screws, replicate,
-};
-use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
 use screwsplat_train::adam::ModelOptimizer;
 use screwsplat_train::densify::DensifyStats;
 use screwsplat_train::{TrainConfig, Trainer};
+
+mod common;
+use common::{Plate, plate, rendered};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -22,43 +21,12 @@ const H: u32 = 48;
 /// round so that its hidden face looks at the cameras.
 const DOOR: [f64; 2] = [0.0, std::f64::consts::PI];
 
-fn raster() -> RasterConfig {
-    RasterConfig {
-        background: [1.0; 3],
-        ..RasterConfig::default()
-    }
-}
-
-/// A grid of small Gaussians on a rectangle in the plane `y = y0`.
-fn plate(
-    g: &mut PartGaussians,
-    x: (f32, f32),
-    y0: f32,
-    z: (f32, f32),
-    colour: [f32; 3],
-    opacity_logit: f32,
-    part: usize,
-) {
-    let n = g.n_parts;
-    let step = 0.015;
-    let mut xi = x.0;
-    while xi <= x.1 + 1e-6 {
-        let mut zi = z.0;
-        while zi <= z.1 + 1e-6 {
-            let mut logits = vec![-30.0; n];
-            logits[part] = 30.0;
-            let dc = colour.map(|c| (c - 0.5) / 0.282_094_8);
-            g.push(
-                [xi, y0, zi],
-                [1.0, 0.0, 0.0, 0.0],
-                [(0.01f32).ln(); 3],
-                opacity_logit,
-                &dc,
-                &logits,
-            );
-            zi += step;
-        }
-        xi += step;
+/// The plates of this scene: Gaussians 1.5 cm apart.
+fn style(opacity_logit: f32) -> Plate {
+    Plate {
+        step: 0.015,
+        scale: 0.01,
+        opacity_logit,
     }
 }
 
@@ -76,7 +44,7 @@ fn hider() -> Model {
         0.0,
         (-0.3, -0.15),
         [0.2, 0.3, 0.8],
-        3.0,
+        style(3.0),
         0,
     );
     plate(
@@ -85,7 +53,7 @@ fn hider() -> Model {
         0.0,
         (-0.1, 0.1),
         [0.9, 0.6, 0.1],
-        -1.5,
+        style(-1.5),
         1,
     );
     // The back face as the swung door shows it, inside the door's frame:
@@ -96,7 +64,7 @@ fn hider() -> Model {
         0.012,
         (-0.05, 0.05),
         [0.9, 0.1, 0.1],
-        3.0,
+        style(3.0),
         2,
     );
     let screws = Screws {
@@ -144,52 +112,8 @@ fn cameras() -> Vec<Camera> {
 /// Renders of `model`, with a fixed pattern of pixel noise that no
 /// Gaussian explains (as real images always leave a residual).
 fn dataset(model: &Model) -> Dataset {
-    let ropts = ReplicateOptions {
-        active_gamma: 0.1,
-        min_alpha: 1.0 / 255.0,
-        sh_degree: 0,
-    };
-    let configurations = (0..2)
-        .map(|k| {
-            let (gs, _, _) = replicate(&model.gaussians, &model.screws, &model.angles, k, &ropts);
-            let frames = cameras()
-                .into_iter()
-                .enumerate()
-                .map(|(v, cam)| {
-                    let rgb = CpuBackend.forward(&gs, &cam, &raster()).unwrap().images.rgb;
-                    let image = RgbaImage::from_fn(W, H, |x, y| {
-                        let i = (y * W + x) as usize * 3;
-                        let c = |o: usize| {
-                            let h = (i + o + 7919 * v + 104_729 * k) as u64;
-                            let noise = ((h.wrapping_mul(2_654_435_761) >> 7) % 17) as f32 - 8.0;
-                            (rgb[i + o] * 255.0 + noise).round().clamp(0.0, 255.0) as u8
-                        };
-                        image::Rgba([c(0), c(1), c(2), 255])
-                    });
-                    Frame {
-                        name: format!("image_{v:03}"),
-                        camera: cam,
-                        image,
-                        mask: None,
-                        depth: None,
-                        segmentation: None,
-                    }
-                })
-                .collect();
-            Configuration {
-                name: k.to_string(),
-                values: Some(vec![DOOR[k]]),
-                frames,
-            }
-        })
-        .collect();
-    Dataset {
-        source: "memory".into(),
-        format: Format::Memory,
-        configurations,
-        eval: Vec::new(),
-        ground_truth: None,
-    }
+    let values: Vec<Vec<f64>> = DOOR.iter().map(|v| vec![*v]).collect();
+    rendered(model, &cameras(), &values, true)
 }
 
 /// A trainer holding the hider fit one step before the pruning step.
