@@ -124,21 +124,29 @@ fn filter<T: Real>(
 }
 
 fn check<T: Real>(render: &[T], target: &[T], w: usize, h: usize) -> Result<(), RenderError> {
+    check_one("render", render, w, h)?;
+    check_one("target", target, w, h)
+}
+
+fn check_one<T: Real>(
+    name: &'static str,
+    img: &[T],
+    w: usize,
+    h: usize,
+) -> Result<(), RenderError> {
     let n = w * h * 3;
-    for (name, img) in [("render", render), ("target", target)] {
-        if img.len() != n {
-            return Err(RenderError::ImageSize {
-                name,
-                expected: n,
-                got: img.len(),
-            });
-        }
-        if let Some(i) = img.iter().position(|v| !v.finite()) {
-            return Err(RenderError::NonFinite {
-                tensor: name,
-                index: i / 3,
-            });
-        }
+    if img.len() != n {
+        return Err(RenderError::ImageSize {
+            name,
+            expected: n,
+            got: img.len(),
+        });
+    }
+    if let Some(i) = img.iter().position(|v| !v.finite()) {
+        return Err(RenderError::NonFinite {
+            tensor: name,
+            index: i / 3,
+        });
     }
     Ok(())
 }
@@ -223,15 +231,9 @@ fn ssim_sum<T: Real>(
             .map(|(r, ((gm, g1), g2))| ssim_row(&maps, r / h, (r % h) * w, w, Some((gm, g1, g2))))
             .collect()
     } else {
-        (0..3 * h)
-            .into_par_iter()
-            .map(|r| ssim_row(&maps, r / h, (r % h) * w, w, None))
-            .collect()
+        return (ssim_total(&maps, w, h), None);
     };
     let total = row_sums.into_iter().fold(zero, |a, v| a + v);
-    if !with_grad {
-        return (total, None);
-    }
     drop(maps);
     let coeffs = [&g_mu, &g_11, &g_12];
     let k: Vec<Vec<T>> = (0..9)
@@ -252,6 +254,17 @@ fn ssim_sum<T: Real>(
         .collect();
     let grads: [Vec<T>; 3] = grads.try_into().unwrap_or_else(|_| unreachable!());
     (total, Some(grads))
+}
+
+/// Sum of the SSIM map over all channels and pixels from the 15 filtered
+/// moment maps (per channel E[x], E[y], E[x^2], E[y^2], E[xy]); row sums
+/// are added in a fixed order.
+fn ssim_total<T: Real>(maps: &[Vec<T>], w: usize, h: usize) -> T {
+    let row_sums: Vec<T> = (0..3 * h)
+        .into_par_iter()
+        .map(|r| ssim_row(maps, r / h, (r % h) * w, w, None))
+        .collect();
+    row_sums.into_iter().fold(T::of(0.0), |a, v| a + v)
 }
 
 /// Gradient coefficient rows written by [`ssim_row`].
@@ -416,6 +429,68 @@ pub fn ssim(a: &[f32], b: &[f32], w: usize, h: usize) -> Result<f32, RenderError
     check(a, b, w, h)?;
     let (xs, ys) = (planes(a, w, h), planes(b, w, h));
     let total = ssim_sum(&xs, &ys, w, h, false).0.to_f64();
+    Ok((total / (3 * w * h) as f64) as f32)
+}
+
+/// A target image prepared for many [`ssim_to`] measurements against it:
+/// its filtered moments are computed once instead of at every call.
+#[derive(Debug, Clone)]
+pub struct SsimTarget {
+    w: usize,
+    h: usize,
+    planes: [Vec<f32>; 3],
+    /// Per channel, E[y] then E[y^2].
+    moments: Vec<[Vec<f32>; 2]>,
+}
+
+impl SsimTarget {
+    /// Prepares `target`, a `w x h` RGB image.
+    pub fn new(target: &[f32], w: usize, h: usize) -> Result<Self, RenderError> {
+        check_one("target", target, w, h)?;
+        let planes = planes(target, w, h);
+        let moments = planes
+            .par_iter()
+            .map(|y| {
+                let sq: Vec<f32> = y.iter().map(|&q| q * q).collect();
+                [filtered(y, w, h), filtered(&sq, w, h)]
+            })
+            .collect();
+        Ok(Self {
+            w,
+            h,
+            planes,
+            moments,
+        })
+    }
+}
+
+/// [`ssim`] of `a` against a prepared target: the same value, bit for bit.
+pub fn ssim_to(a: &[f32], target: &SsimTarget) -> Result<f32, RenderError> {
+    let (w, h) = (target.w, target.h);
+    check_one("render", a, w, h)?;
+    let xs = planes(a, w, h);
+    let own: Vec<Vec<f32>> = (0..9)
+        .into_par_iter()
+        .map(|job| {
+            let (c, kind) = (job / 3, job % 3);
+            let (x, y) = (&xs[c], &target.planes[c]);
+            let prod =
+                |p: &[f32], q: &[f32]| p.iter().zip(q).map(|(&u, &v)| u * v).collect::<Vec<f32>>();
+            match kind {
+                0 => filtered(x, w, h),
+                1 => filtered(&prod(x, x), w, h),
+                _ => filtered(&prod(x, y), w, h),
+            }
+        })
+        .collect();
+    let mut own = own.into_iter();
+    let mut maps = Vec::with_capacity(15);
+    for m in &target.moments {
+        let mut next = || own.next().unwrap_or_default();
+        let (mu_x, sq_x, xy) = (next(), next(), next());
+        maps.extend([mu_x, m[0].clone(), sq_x, m[1].clone(), xy]);
+    }
+    let total = ssim_total(&maps, w, h).to_f64();
     Ok((total / (3 * w * h) as f64) as f32)
 }
 

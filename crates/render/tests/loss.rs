@@ -6,7 +6,7 @@ mod common;
 use common::rng;
 use rand::Rng;
 use screwsplat_render::loss::{SSIM_C1, SSIM_C2, loss_and_grad_generic};
-use screwsplat_render::{RenderError, loss_and_grad, psnr, ssim};
+use screwsplat_render::{RenderError, SsimTarget, loss_and_grad, psnr, ssim, ssim_to};
 
 fn image(seed: u64, w: usize, h: usize) -> Vec<f64> {
     let mut r = rng(seed);
@@ -122,6 +122,32 @@ fn psnr_of_known_error() {
     let a = vec![0.5f32; 300];
     let b = vec![0.6f32; 300];
     assert!((psnr(&a, &b).unwrap() - 20.0).abs() < 1e-4);
+}
+
+#[test]
+fn ssim_to_a_prepared_target_is_ssim_bit_for_bit() {
+    let (w, h) = (37, 29);
+    let t: Vec<f32> = image(3, w, h).iter().map(|&v| v as f32).collect();
+    let target = SsimTarget::new(&t, w, h).unwrap();
+    for seed in 4..9 {
+        let a: Vec<f32> = image(seed, w, h).iter().map(|&v| v as f32).collect();
+        let (plain, prepared) = (ssim(&a, &t, w, h).unwrap(), ssim_to(&a, &target).unwrap());
+        assert_eq!(plain.to_bits(), prepared.to_bits(), "seed {seed}");
+    }
+    assert_eq!(ssim_to(&t, &target).unwrap(), ssim(&t, &t, w, h).unwrap());
+    assert!(matches!(
+        ssim_to(&t[..30], &target),
+        Err(RenderError::ImageSize { name: "render", .. })
+    ));
+    let mut bad = t.clone();
+    bad[5] = f32::INFINITY;
+    assert_eq!(
+        SsimTarget::new(&bad, w, h).unwrap_err(),
+        RenderError::NonFinite {
+            tensor: "target",
+            index: 1
+        }
+    );
 }
 
 #[test]

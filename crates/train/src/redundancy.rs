@@ -21,7 +21,9 @@ use crate::fit::target_rgb;
 use screwsplat_data::Dataset;
 use screwsplat_math::ScrewKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
-use screwsplat_render::{CpuBackend, Labels, RasterBackend, RasterConfig, RenderError, ssim};
+use screwsplat_render::{
+    CpuBackend, Labels, RasterBackend, RasterConfig, RenderError, SsimTarget, ssim, ssim_to,
+};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the fold search.
@@ -69,6 +71,9 @@ pub struct FoldDecision {
 pub struct FoldViews<'a> {
     dataset: &'a Dataset,
     views: Vec<(usize, usize, Vec<f32>)>,
+    /// The targets prepared for SSIM, in the same order (`None` where one
+    /// could not be prepared: then SSIM is measured from scratch).
+    ssim_targets: Vec<Option<SsimTarget>>,
 }
 
 impl<'a> FoldViews<'a> {
@@ -85,7 +90,18 @@ impl<'a> FoldViews<'a> {
                 }
             }
         }
-        Self { dataset, views }
+        let ssim_targets = views
+            .iter()
+            .map(|(ci, fi, target)| {
+                let img = &dataset.configurations[*ci].frames[*fi].image;
+                SsimTarget::new(target, img.width() as usize, img.height() as usize).ok()
+            })
+            .collect();
+        Self {
+            dataset,
+            views,
+            ssim_targets,
+        }
     }
 
     /// Number of views.
@@ -106,25 +122,29 @@ impl<'a> FoldViews<'a> {
         ropts: &ReplicateOptions,
         lambda: f32,
     ) -> Result<f64, RenderError> {
-        self.loss_of(model, None, 1, raster, ropts, lambda)
+        self.loss_of(model, None, 1, f64::INFINITY, raster, ropts, lambda)
     }
 
     /// The same loss over every `stride`-th view of each configuration, of
-    /// configuration `only` alone when given.
+    /// configuration `only` alone when given. Once the views measured so
+    /// far put the mean above `bound`, the rest are skipped and that partial
+    /// mean, a lower bound of the loss and above `bound`, is returned: no
+    /// term is negative, so a caller that keeps only what is below `bound`
+    /// decides as it would with the whole loss.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn loss_of(
         &self,
         model: &Model,
         only: Option<usize>,
         stride: usize,
+        bound: f64,
         raster: &RasterConfig,
         ropts: &ReplicateOptions,
         lambda: f32,
     ) -> Result<f64, RenderError> {
-        let mut sum = 0.0;
-        let mut n = 0usize;
-        let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
+        let mut picked = Vec::new();
         let (mut seen, mut last) = (0usize, usize::MAX);
-        for (ci, fi, target) in &self.views {
+        for (at, (ci, _, _)) in self.views.iter().enumerate() {
             if only.is_some_and(|c| c != *ci) {
                 continue;
             }
@@ -132,9 +152,15 @@ impl<'a> FoldViews<'a> {
                 (seen, last) = (0, *ci);
             }
             seen += 1;
-            if !(seen - 1).is_multiple_of(stride.max(1)) {
-                continue;
+            if (seen - 1).is_multiple_of(stride.max(1)) {
+                picked.push(at);
             }
+        }
+        let n = picked.len().max(1) as f64;
+        let mut sum = 0.0;
+        let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
+        for at in picked {
+            let (ci, fi, target) = &self.views[at];
             let frame = &self.dataset.configurations[*ci].frames[*fi];
             let cam = frame.camera;
             let (w, h) = (
@@ -157,11 +183,16 @@ impl<'a> FoldViews<'a> {
                 .map(|(a, b)| (a - b).abs() as f64)
                 .sum::<f64>()
                 / target.len().max(1) as f64;
-            let s = ssim(rgb, target, w, h)? as f64;
+            let s = match &self.ssim_targets[at] {
+                Some(t) => ssim_to(rgb, t)?,
+                None => ssim(rgb, target, w, h)?,
+            } as f64;
             sum += (1.0 - lambda as f64) * l1 + lambda as f64 * (1.0 - s);
-            n += 1;
+            if sum / n > bound {
+                break;
+            }
         }
-        Ok(sum / n.max(1) as f64)
+        Ok(sum / n)
     }
 }
 
@@ -315,12 +346,12 @@ pub(crate) fn search_value(
     let stride = COARSE_VIEW_STRIDE;
     let current = trial.angles.angle(k, t);
     let mut best = (
-        views.loss_of(trial, only, stride, raster, ropts, lambda)?,
+        views.loss_of(trial, only, stride, f64::INFINITY, raster, ropts, lambda)?,
         current,
     );
     let try_value = |trial: &mut Model, v: f64, best: &mut (f64, f64)| {
         trial.angles.set_angle(k, t, v);
-        let loss = views.loss_of(trial, only, stride, raster, ropts, lambda)?;
+        let loss = views.loss_of(trial, only, stride, best.0, raster, ropts, lambda)?;
         if loss < best.0 {
             *best = (loss, v);
         }
@@ -466,7 +497,21 @@ pub(crate) fn shortlist(
                 &mut trial, model, j, t, config, views, raster, ropts, lambda,
             )?;
         }
-        let coarse = views.loss_of(&trial, None, COARSE_VIEW_STRIDE, raster, ropts, lambda)?;
+        // Only a fold that can enter the shortlist needs its whole loss.
+        let bound = if shortlist.len() < SHORTLIST {
+            f64::INFINITY
+        } else {
+            shortlist[SHORTLIST - 1].0
+        };
+        let coarse = views.loss_of(
+            &trial,
+            None,
+            COARSE_VIEW_STRIDE,
+            bound,
+            raster,
+            ropts,
+            lambda,
+        )?;
         let at = shortlist.partition_point(|(l, _, _)| *l <= coarse);
         if at < SHORTLIST {
             shortlist.insert(at, (coarse, target, trial));
@@ -526,8 +571,12 @@ pub fn fold_redundant(
                 continue;
             }
             let shortlist = shortlist(model, j, search, views, raster, ropts, cfg)?;
+            // A fold dearer than this screw's cheapest so far changes
+            // neither its cost nor the best fold.
+            let mut cheapest = f64::INFINITY;
             for (_, target, trial) in shortlist {
-                let loss = views.loss(&trial, raster, ropts, lambda)?;
+                let loss = views.loss_of(&trial, None, 1, cheapest, raster, ropts, lambda)?;
+                cheapest = cheapest.min(loss);
                 *cost = cost.min(loss / before.max(1e-12) - 1.0);
                 if best.as_ref().is_none_or(|b| loss < b.0) {
                     best = Some((loss, j, target, trial));
