@@ -128,9 +128,10 @@ impl<'a> FoldViews<'a> {
     /// The same loss over every `stride`-th view of each configuration, of
     /// configuration `only` alone when given. Once the views measured so
     /// far put the mean above `bound`, the rest are skipped and that partial
-    /// mean, a lower bound of the loss and above `bound`, is returned: no
-    /// term is negative, so a caller that keeps only what is below `bound`
-    /// decides as it would with the whole loss.
+    /// mean, above `bound`, is returned: no view's term is negative (bar
+    /// [`SSIM_ROUNDING`]), so the whole loss would be above `bound` too,
+    /// and a caller that keeps only what is below `bound` decides as it
+    /// would with the whole loss.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn loss_of(
         &self,
@@ -188,7 +189,7 @@ impl<'a> FoldViews<'a> {
                 None => ssim(rgb, target, w, h)?,
             } as f64;
             sum += (1.0 - lambda as f64) * l1 + lambda as f64 * (1.0 - s);
-            if sum / n > bound {
+            if sum / n - lambda as f64 * SSIM_ROUNDING > bound {
                 break;
             }
         }
@@ -244,6 +245,9 @@ impl FoldViews<'_> {
     }
 }
 
+/// How far rounding may carry a mean SSIM above 1, the most by which a
+/// view's term `lambda (1 - SSIM)` can fall below 0.
+const SSIM_ROUNDING: f64 = 1e-4;
 /// Every third fold view of a configuration is enough to place a part.
 pub(crate) const COARSE_VIEW_STRIDE: usize = 3;
 /// How many folds of one screw are measured on every fold view: all are
