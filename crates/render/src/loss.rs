@@ -218,6 +218,7 @@ fn ssim_sum<T: Real>(
             }
         })
         .collect();
+    let refs: Vec<&[T]> = maps.iter().map(Vec::as_slice).collect();
     let two = T::of(2.0);
     let zero = T::of(0.0);
     // Gradient coefficients per pixel: ds/dE[x], ds/dE[x^2], ds/dE[xy].
@@ -228,12 +229,13 @@ fn ssim_sum<T: Real>(
             .zip(g_11.par_chunks_mut(w))
             .zip(g_12.par_chunks_mut(w))
             .enumerate()
-            .map(|(r, ((gm, g1), g2))| ssim_row(&maps, r / h, (r % h) * w, w, Some((gm, g1, g2))))
+            .map(|(r, ((gm, g1), g2))| ssim_row(&refs, r / h, (r % h) * w, w, Some((gm, g1, g2))))
             .collect()
     } else {
-        return (ssim_total(&maps, w, h), None);
+        return (ssim_total(&refs, w, h), None);
     };
     let total = row_sums.into_iter().fold(zero, |a, v| a + v);
+    drop(refs);
     drop(maps);
     let coeffs = [&g_mu, &g_11, &g_12];
     let k: Vec<Vec<T>> = (0..9)
@@ -259,7 +261,7 @@ fn ssim_sum<T: Real>(
 /// Sum of the SSIM map over all channels and pixels from the 15 filtered
 /// moment maps (per channel E[x], E[y], E[x^2], E[y^2], E[xy]); row sums
 /// are added in a fixed order.
-fn ssim_total<T: Real>(maps: &[Vec<T>], w: usize, h: usize) -> T {
+fn ssim_total<T: Real>(maps: &[&[T]], w: usize, h: usize) -> T {
     let row_sums: Vec<T> = (0..3 * h)
         .into_par_iter()
         .map(|r| ssim_row(maps, r / h, (r % h) * w, w, None))
@@ -274,7 +276,7 @@ type CoeffRows<'a, T> = (&'a mut [T], &'a mut [T], &'a mut [T]);
 /// sum and, with `grad`, writes the row's gradient coefficients.
 #[inline(always)]
 fn ssim_row_impl<T: Real>(
-    maps: &[Vec<T>],
+    maps: &[&[T]],
     c: usize,
     start: usize,
     w: usize,
@@ -328,7 +330,7 @@ fn ssim_row_impl<T: Real>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn ssim_row_avx2<T: Real>(
-    maps: &[Vec<T>],
+    maps: &[&[T]],
     c: usize,
     start: usize,
     w: usize,
@@ -339,7 +341,7 @@ fn ssim_row_avx2<T: Real>(
 
 /// SSIM map of one row (see [`ssim_row_impl`]), with AVX2 where available.
 fn ssim_row<T: Real>(
-    maps: &[Vec<T>],
+    maps: &[&[T]],
     c: usize,
     start: usize,
     w: usize,
@@ -483,13 +485,13 @@ pub fn ssim_to(a: &[f32], target: &SsimTarget) -> Result<f32, RenderError> {
             }
         })
         .collect();
-    let mut own = own.into_iter();
-    let mut maps = Vec::with_capacity(15);
-    for m in &target.moments {
-        let mut next = || own.next().unwrap_or_default();
-        let (mu_x, sq_x, xy) = (next(), next(), next());
-        maps.extend([mu_x, m[0].clone(), sq_x, m[1].clone(), xy]);
-    }
+    // In the order of `ssim_sum`'s maps: E[x], E[y], E[x^2], E[y^2], E[xy].
+    let maps: Vec<&[f32]> = target
+        .moments
+        .iter()
+        .zip(own.chunks(3))
+        .flat_map(|(m, o)| [&o[0][..], &m[0][..], &o[1][..], &m[1][..], &o[2][..]])
+        .collect();
     let total = ssim_total(&maps, w, h).to_f64();
     Ok((total / (3 * w * h) as f64) as f32)
 }

@@ -22,7 +22,7 @@ use screwsplat_data::Dataset;
 use screwsplat_math::ScrewKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
 use screwsplat_render::{
-    CpuBackend, Labels, RasterBackend, RasterConfig, RenderError, SsimTarget, ssim, ssim_to,
+    CpuBackend, Labels, RasterBackend, RasterConfig, RenderError, SsimTarget, ssim_to,
 };
 use serde::{Deserialize, Serialize};
 
@@ -71,9 +71,9 @@ pub struct FoldDecision {
 pub struct FoldViews<'a> {
     dataset: &'a Dataset,
     views: Vec<(usize, usize, Vec<f32>)>,
-    /// The targets prepared for SSIM, in the same order (`None` where one
-    /// could not be prepared: then SSIM is measured from scratch).
-    ssim_targets: Vec<Option<SsimTarget>>,
+    /// The targets prepared for SSIM, in the same order; a target that
+    /// cannot be prepared keeps its error for the measurements that use it.
+    ssim_targets: Vec<Result<SsimTarget, RenderError>>,
 }
 
 impl<'a> FoldViews<'a> {
@@ -94,7 +94,7 @@ impl<'a> FoldViews<'a> {
             .iter()
             .map(|(ci, fi, target)| {
                 let img = &dataset.configurations[*ci].frames[*fi].image;
-                SsimTarget::new(target, img.width() as usize, img.height() as usize).ok()
+                SsimTarget::new(target, img.width() as usize, img.height() as usize)
             })
             .collect();
         Self {
@@ -164,10 +164,6 @@ impl<'a> FoldViews<'a> {
             let (ci, fi, target) = &self.views[at];
             let frame = &self.dataset.configurations[*ci].frames[*fi];
             let cam = frame.camera;
-            let (w, h) = (
-                cam.intrinsics.width as usize,
-                cam.intrinsics.height as usize,
-            );
             // Views come grouped by configuration: one replication serves
             // all the views of a configuration.
             if replicated.as_ref().is_none_or(|(c, _)| c != ci) {
@@ -184,10 +180,8 @@ impl<'a> FoldViews<'a> {
                 .map(|(a, b)| (a - b).abs() as f64)
                 .sum::<f64>()
                 / target.len().max(1) as f64;
-            let s = match &self.ssim_targets[at] {
-                Some(t) => ssim_to(rgb, t)?,
-                None => ssim(rgb, target, w, h)?,
-            } as f64;
+            let prepared = self.ssim_targets[at].as_ref().map_err(Clone::clone)?;
+            let s = ssim_to(rgb, prepared)? as f64;
             sum += (1.0 - lambda as f64) * l1 + lambda as f64 * (1.0 - s);
             if sum / n - lambda as f64 * SSIM_ROUNDING > bound {
                 break;

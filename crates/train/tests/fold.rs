@@ -5,13 +5,13 @@
 
 use glam::DVec3;
 use screwsplat_data::Dataset;
-use screwsplat_math::{Camera, Intrinsics, Screw};
+use screwsplat_math::{Camera, Screw};
 use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
 use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
 use screwsplat_train::split::{SplitDecision, split_merged};
 
 mod common;
-use common::{Plate, plate, raster, rendered, ropts};
+use common::{Plate, intrinsics, plate, raster, rendered, ropts};
 
 const DOOR_VALUES: [f64; 3] = [0.2, 0.5, 0.9];
 
@@ -97,14 +97,7 @@ fn scene(extra: bool) -> Model {
 }
 
 fn cameras() -> Vec<Camera> {
-    let k = Intrinsics {
-        fx: 60.0,
-        fy: 60.0,
-        cx: 32.0,
-        cy: 24.0,
-        width: 64,
-        height: 48,
-    };
+    let k = intrinsics(60.0, 64, 48);
     (0..6)
         .map(|i| {
             let a = (i as f64 / 6.0 - 0.25) * std::f64::consts::PI;

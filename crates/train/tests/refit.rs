@@ -5,14 +5,14 @@
 
 use glam::DVec3;
 use screwsplat_data::Dataset;
-use screwsplat_math::{Camera, Intrinsics, Screw};
+use screwsplat_math::{Camera, Screw};
 use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
 use screwsplat_train::adam::ModelOptimizer;
 use screwsplat_train::densify::DensifyStats;
 use screwsplat_train::{TrainConfig, Trainer};
 
 mod common;
-use common::{Plate, plate, rendered};
+use common::{Plate, intrinsics, plate, rendered};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -88,14 +88,7 @@ fn hider() -> Model {
 
 /// Six cameras on the side the shut door faces.
 fn cameras() -> Vec<Camera> {
-    let k = Intrinsics {
-        fx: 90.0,
-        fy: 90.0,
-        cx: W as f64 / 2.0,
-        cy: H as f64 / 2.0,
-        width: W,
-        height: H,
-    };
+    let k = intrinsics(90.0, W, H);
     (0..6)
         .map(|i| {
             let a = (25.0 + 26.0 * i as f64).to_radians();

@@ -3,7 +3,7 @@
 
 use image::RgbaImage;
 use screwsplat_data::{Configuration, Dataset, Format, Frame};
-use screwsplat_math::Camera;
+use screwsplat_math::{Camera, Intrinsics};
 use screwsplat_model::{Model, PartGaussians, ReplicateOptions, replicate};
 use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
 
@@ -21,6 +21,18 @@ pub fn ropts() -> ReplicateOptions {
         active_gamma: 0.1,
         min_alpha: 1.0 / 255.0,
         sh_degree: 0,
+    }
+}
+
+/// A pinhole of focal length `f` pixels centred on a `w x h` image.
+pub fn intrinsics(f: f64, w: u32, h: u32) -> Intrinsics {
+    Intrinsics {
+        fx: f,
+        fy: f,
+        cx: w as f64 / 2.0,
+        cy: h as f64 / 2.0,
+        width: w,
+        height: h,
     }
 }
 
