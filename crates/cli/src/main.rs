@@ -359,7 +359,8 @@ fn fit_dataset(
     quiet: bool,
     init: Option<screwsplat_model::PartGaussians>,
 ) -> Result<RunReport> {
-    let total = config.resolved().iterations;
+    let sched = config.resolved();
+    let total = sched.iterations + config.starts.saturating_sub(1) * sched.select_at;
     let pb = if quiet {
         ProgressBar::hidden()
     } else {
@@ -381,10 +382,15 @@ fn fit_dataset(
         init,
     };
     let rep = screwsplat_train::fit(ds, &opts, &mut |s| {
-        pb.set_position(s.step);
+        pb.set_length(s.fit_total);
+        pb.set_position(s.fit_done);
         if s.step % 10 == 0 {
+            let start = s
+                .start
+                .map(|(i, n)| format!("start {}/{n} ", i + 1))
+                .unwrap_or_default();
             pb.set_message(format!(
-                "loss {:.4} psnr {:.1} G {} screws [{}]",
+                "{start}loss {:.4} psnr {:.1} G {} screws [{}]",
                 s.loss, s.psnr, s.gaussians, s.confident
             ));
         }
@@ -406,6 +412,23 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
         "fit: {} steps in {:.0} s, {} Gaussians, training PSNR {:.2} dB, peak memory {:.0} MiB",
         rep.iterations, rep.seconds, rep.gaussians, rep.train_psnr, rep.peak_memory_mib
     );
+    let starts = &rep.extra["starts"];
+    if let (Some(losses), Some(chosen), Some(at)) = (
+        starts["losses"].as_array(),
+        starts["chosen"].as_u64(),
+        starts["select_at"].as_u64(),
+    ) {
+        let l: Vec<String> = losses
+            .iter()
+            .map(|v| v.as_f64().map_or("-".into(), |x| format!("{x:.4}")))
+            .collect();
+        println!(
+            "{} starts compared at step {at} (fold-view losses {}): start {} went on",
+            losses.len(),
+            l.join(", "),
+            chosen + 1
+        );
+    }
     let applied = rep.extra["folds"]["applied"].as_array();
     let folds = applied.map_or(0, |f| f.len());
     let refitted = applied.map_or(0, |f| {

@@ -136,6 +136,24 @@ pub struct TrainConfig {
     /// Training views per configuration on which a fold's loss is measured.
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
     pub fold_views: usize,
+    /// Independent starts trained up to `--select-at`, each from its own
+    /// random Gaussians and screws; the one whose fold-view loss is lowest
+    /// there goes on to the end. Whether a far motion (a lid opening 180
+    /// degrees) is found depends on the start, and by that step its
+    /// loss tells. 1 is the official single start.
+    #[arg(
+        long,
+        default_value_t = 3,
+        value_parser = clap::value_parser!(u64).range(1..=MAX_STARTS as u64),
+        help_heading = "Screws"
+    )]
+    #[serde(default = "one_start")]
+    pub starts: u64,
+    /// Step at which the starts are compared (paper preset; after the last
+    /// re-initialisation and before screw pruning).
+    #[arg(long, default_value_t = 15_000, help_heading = "Screws")]
+    #[serde(default = "paper_select_at")]
+    pub select_at: u64,
     /// Multiplier on the learning rates of joint angles, screws and
     /// confidences (default 1, the official rates).
     #[arg(long, help_heading = "Schedule")]
@@ -205,6 +223,8 @@ impl Default for TrainConfig {
             min_range_prismatic: 0.03,
             fold_tolerance: 0.15,
             fold_views: 12,
+            starts: 3,
+            select_at: 15_000,
             motion_lr_scale: None,
             angle_lr_scale: None,
             joint_refine: true,
@@ -223,6 +243,18 @@ impl Default for TrainConfig {
 fn one() -> f32 {
     1.0
 }
+
+/// A run saved before starts existed had one.
+fn one_start() -> u64 {
+    1
+}
+
+fn paper_select_at() -> u64 {
+    15_000
+}
+
+/// Most independent starts of one fit.
+pub const MAX_STARTS: usize = 16;
 
 fn one_hundredth() -> f32 {
     0.01
@@ -245,6 +277,20 @@ impl TrainConfig {
             ("split_gain", self.split_gain),
         ] {
             finite_non_negative(v).map_err(|e| format!("{name}: {e}"))?;
+        }
+        if !(1..=MAX_STARTS as u64).contains(&self.starts) {
+            return Err(format!(
+                "starts: {} is outside 1..={MAX_STARTS}",
+                self.starts
+            ));
+        }
+        let s = self.resolved();
+        if self.starts > 1 && !(s.select_at > 0 && s.select_at < s.screw_prune_at) {
+            return Err(format!(
+                "select_at: the starts are compared at step {} of {}, which is not \
+                 before screw pruning (step {})",
+                s.select_at, s.iterations, s.screw_prune_at
+            ));
         }
         if self.refit_steps > MAX_REFIT_STEPS {
             return Err(format!(
@@ -296,6 +342,9 @@ pub struct Schedule {
     pub reinit_at: Vec<u64>,
     /// Screw pruning step.
     pub screw_prune_at: u64,
+    /// Step at which independent starts are compared.
+    #[serde(default)]
+    pub select_at: u64,
 }
 
 impl TrainConfig {
@@ -346,6 +395,7 @@ impl TrainConfig {
             opacity_reset_every: s(self.opacity_reset_every),
             reinit_at: self.reinit_at.iter().map(|&v| s(v)).collect(),
             screw_prune_at: s(self.screw_prune_at),
+            select_at: s(self.select_at),
         }
     }
 }
@@ -376,6 +426,29 @@ mod tests {
     }
 
     #[test]
+    fn starts_must_be_compared_before_screw_pruning() {
+        let mut c = TrainConfig::default();
+        assert_eq!(c.resolved().select_at, 4000);
+        c.select_at = 20_001;
+        let e = c.check().unwrap_err();
+        assert!(e.starts_with("select_at"), "{e}");
+        c.starts = 1;
+        assert_eq!(c.check(), Ok(()), "one start is never compared");
+        c.starts = 0;
+        assert!(c.check().unwrap_err().starts_with("starts"));
+    }
+
+    #[test]
+    fn a_config_saved_before_starts_existed_has_one_start() {
+        let mut v = serde_json::to_value(TrainConfig::default()).unwrap();
+        let o = v.as_object_mut().unwrap();
+        o.remove("starts");
+        o.remove("select_at");
+        let c: TrainConfig = serde_json::from_value(v).unwrap();
+        assert_eq!((c.starts, c.select_at), (1, 15_000));
+    }
+
+    #[test]
     fn relative_loss_flags_reject_negative_and_non_finite_values() {
         assert_eq!(non_negative("0.05"), Ok(0.05));
         assert_eq!(non_negative("0"), Ok(0.0));
@@ -400,6 +473,7 @@ mod tests {
         assert_eq!(f.reinit_at, vec![150, 450, 750, 1050]);
         assert_eq!(f.densify_every, 10);
         assert_eq!(f.screw_prune_at, 2000);
+        assert_eq!(f.select_at, 1500);
         assert_eq!((c.motion_lr_scale(), c.angle_lr_scale()), (1.0, 2.0));
         c.angle_lr_scale = Some(1.0);
         assert_eq!(c.angle_lr_scale(), 1.0);

@@ -63,8 +63,15 @@ pub fn phase(s: &Schedule, step: u64) -> &'static str {
 pub struct StepInfo {
     /// Steps done.
     pub step: u64,
-    /// Total steps.
+    /// Total steps of this trainer.
     pub total: u64,
+    /// Steps done over the whole fit, every start included.
+    pub fit_done: u64,
+    /// Steps of the whole fit, every start included.
+    pub fit_total: u64,
+    /// The start being trained and the number of starts, while they are
+    /// trained apart.
+    pub start: Option<(u64, u64)>,
     /// Loss of the step.
     pub loss: f32,
     /// PSNR of the step's render (dB).
@@ -91,6 +98,9 @@ pub struct Trainer<'a> {
     pub dataset: &'a Dataset,
     /// Configuration.
     pub config: TrainConfig,
+    /// Seed of every random choice of this trainer: the configuration's
+    /// seed, or for another start, [`start_seed`] of it.
+    pub seed: u64,
     /// Resolved schedule.
     pub schedule: Schedule,
     /// The model.
@@ -113,6 +123,19 @@ pub struct Trainer<'a> {
     pub splits: Vec<crate::split::SplitDecision>,
     /// Invisible Gaussians removed at the pruning step.
     pub pruned_invisible: usize,
+}
+
+/// The seed of start `start` of a fit seeded `seed`. Start 0 keeps the
+/// fit's own seed, so a one-start fit is the same run.
+pub fn start_seed(seed: u64, start: u64) -> u64 {
+    if start == 0 {
+        return seed;
+    }
+    // SplitMix64's finaliser: nearby seeds and starts give unrelated streams.
+    let mut z = seed ^ start.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 /// Seeded generator for a purpose and step, so that nothing random has to
@@ -150,6 +173,16 @@ pub(crate) fn target_rgb(img: &image::RgbaImage) -> Vec<f32> {
 impl<'a> Trainer<'a> {
     /// A fresh run.
     pub fn new(dataset: &'a Dataset, config: TrainConfig) -> Result<Self, TrainError> {
+        Self::for_start(dataset, config, 0)
+    }
+
+    /// A fresh run of start `start` (see [`start_seed`]).
+    pub fn for_start(
+        dataset: &'a Dataset,
+        config: TrainConfig,
+        start: u64,
+    ) -> Result<Self, TrainError> {
+        let seed = start_seed(config.seed, start);
         let k = dataset.configurations.len();
         if k < 2 {
             return Err(TrainError::Dataset(format!(
@@ -170,7 +203,7 @@ impl<'a> Trainer<'a> {
             np,
             k,
             sh_coeffs,
-            config.seed,
+            seed,
         );
         if config.spawn.is_some() {
             let items: Vec<ScrewPrimitive> = model
@@ -205,6 +238,7 @@ impl<'a> Trainer<'a> {
         Ok(Self {
             dataset,
             config,
+            seed,
             schedule,
             model,
             optimizer,
@@ -258,7 +292,7 @@ impl<'a> Trainer<'a> {
         let n = self.frames.len() as u64;
         let epoch = step / n;
         let mut order: Vec<usize> = (0..self.frames.len()).collect();
-        order.shuffle(&mut rng_for(self.config.seed, 1, epoch));
+        order.shuffle(&mut rng_for(self.seed, 1, epoch));
         self.frames[order[(step % n) as usize]]
     }
 
@@ -273,7 +307,7 @@ impl<'a> Trainer<'a> {
         }
     }
 
-    fn replicate_options(&self) -> ReplicateOptions {
+    pub(crate) fn replicate_options(&self) -> ReplicateOptions {
         ReplicateOptions {
             active_gamma: self.config.min_confidence,
             min_alpha: self.raster.alpha_min,
@@ -404,7 +438,7 @@ impl<'a> Trainer<'a> {
         };
         if done < s.densify_until && done > s.densify_from && done.is_multiple_of(s.densify_every) {
             let prune_big = done > s.opacity_reset_every;
-            let mut rng = rng_for(self.config.seed, 2, done);
+            let mut rng = rng_for(self.seed, 2, done);
             densify_and_prune(
                 &mut self.model,
                 &mut self.optimizer,
@@ -428,7 +462,7 @@ impl<'a> Trainer<'a> {
                 .median_configuration(self.config.min_confidence)
                 .unwrap_or_else(|| {
                     use rand::Rng;
-                    rng_for(self.config.seed, 4, done).random_range(0..self.model.n_configs())
+                    rng_for(self.seed, 4, done).random_range(0..self.model.n_configs())
                 });
             self.model.repose(m);
             self.model.reset_parts(0.9);
@@ -617,6 +651,7 @@ impl<'a> Trainer<'a> {
         let mut copy = Trainer {
             dataset: self.dataset,
             config: self.config.clone(),
+            seed: self.seed,
             schedule: self.schedule.clone(),
             stats: DensifyStats::new(model.gaussians.len()),
             model,
@@ -793,4 +828,23 @@ pub struct RunPaths {
     pub curves: PathBuf,
     /// The configuration of the run.
     pub config: PathBuf,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::start_seed;
+
+    #[test]
+    fn start_zero_keeps_the_seed_and_other_starts_get_their_own() {
+        for seed in [0u64, 1, 2, 42, u64::MAX] {
+            assert_eq!(start_seed(seed, 0), seed);
+            let mut all: Vec<u64> = (0..16).map(|i| start_seed(seed, i)).collect();
+            all.sort_unstable();
+            all.dedup();
+            assert_eq!(all.len(), 16, "seed {seed}");
+        }
+        // Neighbouring fits do not share starts.
+        assert_ne!(start_seed(0, 1), start_seed(1, 0));
+        assert_ne!(start_seed(0, 1), start_seed(1, 1));
+    }
 }

@@ -4,12 +4,13 @@
 use crate::adam::ModelOptimizer;
 use crate::config::TrainConfig;
 use crate::densify::DensifyStats;
-use crate::fit::{StepInfo, TrainError, Trainer, phase, run_paths};
+use crate::fit::{StepInfo, TrainError, Trainer, phase, run_paths, start_seed};
 use crate::log::{TrainLog, plot_curves, read_log};
 use crate::report::{REPORT_FORMAT, RunReport, joints, peak_memory_mib};
 use screwsplat_data::Dataset;
 use screwsplat_model::{load_model, save_model};
 use screwsplat_render::{CpuBackend, RasterBackend};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -46,7 +47,40 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
 }
 
-fn save_checkpoint(t: &Trainer<'_>, dir: &Path, seconds: f64) -> Result<(), TrainError> {
+/// Folder of a run holding its independent starts, one subfolder each.
+pub const STARTS_DIR: &str = "starts";
+
+/// The independent starts of a fit and the one that went on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartChoice {
+    /// Step at which they were compared.
+    pub select_at: u64,
+    /// Each start's seed.
+    pub seeds: Vec<u64>,
+    /// Each start's fold-view loss at `select_at`.
+    pub losses: Vec<f64>,
+    /// The start with the lowest loss (the first of equals), which the fit
+    /// continued.
+    pub chosen: u64,
+}
+
+/// What a checkpoint records beside the trainer's own state.
+#[derive(Debug, Clone, Default)]
+struct CheckpointMeta {
+    /// Which start the trainer is.
+    start: u64,
+    /// The comparison of the starts, once made.
+    starts: Option<StartChoice>,
+    /// A start's fold-view loss, once it reached the comparison step.
+    select_loss: Option<f64>,
+}
+
+fn save_checkpoint(
+    t: &Trainer<'_>,
+    dir: &Path,
+    seconds: f64,
+    meta: &CheckpointMeta,
+) -> Result<(), TrainError> {
     let p = run_paths(dir);
     crate::adam::save_state(&p.optimizer, &t.optimizer, &t.stats)
         .map_err(|e| io_err(&p.optimizer, e))?;
@@ -56,71 +90,82 @@ fn save_checkpoint(t: &Trainer<'_>, dir: &Path, seconds: f64) -> Result<(), Trai
         "folds": t.folds,
         "splits": t.splits,
         "pruned_invisible": t.pruned_invisible,
+        "start": meta.start,
+        "starts": meta.starts,
+        "select_loss": meta.select_loss,
     });
     // The model is written last: a checkpoint counts once its model exists
     // and names the step the optimiser file was saved at.
     save_model(&p.checkpoint, &t.model, &extra).map_err(|e| io_err(&p.checkpoint, e))
 }
 
-/// Fits `dataset` and writes the run folder; returns the report.
-pub fn fit(
-    dataset: &Dataset,
-    opts: &FitOptions,
-    progress: &mut dyn FnMut(&StepInfo),
-) -> Result<RunReport, TrainError> {
-    let dir = &opts.run_dir;
+/// Loads the checkpoint in `dir` into `t`; returns the seconds spent so far
+/// and what else it records.
+fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMeta), TrainError> {
     let p = run_paths(dir);
-    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-    let mut config = opts.config.clone();
-    let mut seconds_before = 0.0;
-    let mut resumed_at = None;
-    if opts.resume {
-        let text = std::fs::read_to_string(&p.config).map_err(|e| io_err(&p.config, e))?;
-        config = serde_json::from_str(&text).map_err(|e| io_err(&p.config, e))?;
-        config.check().map_err(|e| io_err(&p.config, e))?;
-    } else if p.checkpoint.exists() && !opts.force {
-        return Err(TrainError::Io(format!(
-            "{} already holds a run (use --resume to continue it or --force to start over)",
-            dir.display()
+    let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
+    let (opt, stats): (ModelOptimizer, DensifyStats) =
+        crate::adam::load_state(&p.optimizer).map_err(|e| io_err(&p.optimizer, e))?;
+    if model.n_configs() != t.dataset.configurations.len() {
+        return Err(TrainError::Dataset(format!(
+            "the checkpoint {} has {} configurations but the dataset has {}",
+            p.checkpoint.display(),
+            model.n_configs(),
+            t.dataset.configurations.len()
         )));
     }
-    let mut t = Trainer::new(dataset, config.clone())?;
-    if let (Some(g), false) = (&opts.init, opts.resume) {
-        t.replace_gaussians(g.clone())?;
+    let meta = CheckpointMeta {
+        start: extra["start"].as_u64().unwrap_or(0),
+        starts: serde_json::from_value(extra["starts"].clone()).unwrap_or(None),
+        select_loss: extra["select_loss"].as_f64(),
+    };
+    if meta.start >= t.config.starts.max(1) {
+        return Err(io_err(
+            &p.checkpoint,
+            format!(
+                "the checkpoint is start {} of a fit with {} start(s)",
+                meta.start, t.config.starts
+            ),
+        ));
     }
-    if opts.resume && p.checkpoint.exists() {
-        let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
-        let (opt, stats): (ModelOptimizer, DensifyStats) =
-            crate::adam::load_state(&p.optimizer).map_err(|e| io_err(&p.optimizer, e))?;
-        if model.n_configs() != dataset.configurations.len() {
-            return Err(TrainError::Dataset(format!(
-                "the checkpoint has {} configurations but the dataset has {}",
-                model.n_configs(),
-                dataset.configurations.len()
-            )));
-        }
-        t.model = model;
-        t.optimizer = opt;
-        t.stats = stats;
-        t.step = extra["step"].as_u64().unwrap_or(0);
-        seconds_before = extra["seconds"].as_f64().unwrap_or(0.0);
-        t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
-        t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
-        t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
-        resumed_at = Some(t.step);
-        TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
-    } else {
-        let json = serde_json::to_vec_pretty(&config).map_err(|e| io_err(&p.config, e))?;
-        write_atomic(&p.config, &json)?;
-        if p.log.exists() {
-            std::fs::remove_file(&p.log).map_err(|e| io_err(&p.log, e))?;
-        }
-    }
-    let mut log = TrainLog::open(&p.log).map_err(|e| io_err(&p.log, e))?;
+    t.model = model;
+    t.optimizer = opt;
+    t.stats = stats;
+    t.seed = start_seed(t.config.seed, meta.start);
+    t.step = extra["step"].as_u64().unwrap_or(0);
+    t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
+    t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
+    t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
+    Ok((extra["seconds"].as_f64().unwrap_or(0.0), meta))
+}
+
+type PhaseTime = BTreeMap<String, (f64, u64)>;
+
+/// Where the steps of one trainer fall in the whole fit, for progress.
+struct FitProgress<'p> {
+    report: &'p mut dyn FnMut(&StepInfo),
+    /// Steps of the whole fit done before this trainer's first step.
+    offset: u64,
+    /// Steps of the whole fit.
+    total: u64,
+    start: Option<(u64, u64)>,
+}
+
+/// Trains `t` up to step `end`, appending to `log` and checkpointing into
+/// `dir` on the way; returns the seconds spent so far.
+#[allow(clippy::too_many_arguments)]
+fn train_to(
+    t: &mut Trainer<'_>,
+    dir: &Path,
+    log: &mut TrainLog,
+    end: u64,
+    seconds_before: f64,
+    meta: &CheckpointMeta,
+    phase_time: &mut PhaseTime,
+    progress: &mut FitProgress<'_>,
+) -> Result<f64, TrainError> {
+    let p = run_paths(dir);
     let started = Instant::now();
-    let total = t.schedule.iterations;
-    let end = opts.stop_after.map_or(total, |s| s.min(total));
-    let mut phase_time: BTreeMap<String, (f64, u64)> = BTreeMap::new();
     let mut window_start = Instant::now();
     let mut window_steps = 0u64;
     while t.step < end {
@@ -131,15 +176,18 @@ pub fn fit(
         e.0 += t0.elapsed().as_secs_f64();
         e.1 += 1;
         window_steps += 1;
-        progress(&StepInfo {
+        (progress.report)(&StepInfo {
             step: t.step,
-            total,
+            total: t.schedule.iterations,
+            fit_done: progress.offset + t.step,
+            fit_total: progress.total,
+            start: progress.start,
             loss,
             psnr,
             gaussians: t.model.gaussians.len(),
             confident: t.confident(),
         });
-        if t.step % config.log_every.max(1) == 0 || t.step == end {
+        if t.step.is_multiple_of(t.config.log_every.max(1)) || t.step == end {
             let sps = window_steps as f32 / window_start.elapsed().as_secs_f32().max(1e-6);
             let mut rec = t.take_record(&started, sps);
             rec.seconds += seconds_before;
@@ -147,15 +195,252 @@ pub fn fit(
             window_start = Instant::now();
             window_steps = 0;
         }
-        if t.step % config.checkpoint_every.max(1) == 0 && t.step < end {
-            save_checkpoint(&t, dir, seconds_before + started.elapsed().as_secs_f64())?;
+        if t.step.is_multiple_of(t.config.checkpoint_every.max(1)) && t.step < end {
+            save_checkpoint(
+                t,
+                dir,
+                seconds_before + started.elapsed().as_secs_f64(),
+                meta,
+            )?;
         }
     }
-    let seconds = seconds_before + started.elapsed().as_secs_f64();
-    save_checkpoint(&t, dir, seconds)?;
+    Ok(seconds_before + started.elapsed().as_secs_f64())
+}
+
+/// How the stage of independent starts ended.
+enum StartsOutcome<'a> {
+    /// Every start reached the comparison step; the chosen one, loaded.
+    Chosen {
+        trainer: Box<Trainer<'a>>,
+        choice: StartChoice,
+        /// Seconds of every start together.
+        seconds: f64,
+    },
+    /// `stop_after` came first; the report of the start it stopped.
+    Stopped(Box<RunReport>),
+}
+
+/// Trains each start up to the comparison step (resuming the ones a
+/// checkpoint holds) and loads the one with the lowest fold-view loss.
+fn run_starts<'a>(
+    dataset: &'a Dataset,
+    config: &TrainConfig,
+    opts: &FitOptions,
+    phase_time: &mut PhaseTime,
+    report_progress: &mut dyn FnMut(&StepInfo),
+) -> Result<StartsOutcome<'a>, TrainError> {
+    let s = config.resolved();
+    let n = config.starts;
+    let fit_total = s.iterations + (n - 1) * s.select_at;
+    let views = crate::redundancy::FoldViews::new(dataset, config.fold_views);
+    let (mut losses, mut seeds) = (Vec::new(), Vec::new());
+    let mut seconds_all = 0.0;
+    let end = s.select_at.min(opts.stop_after.unwrap_or(u64::MAX));
+    for i in 0..n {
+        let dir = opts.run_dir.join(STARTS_DIR).join(i.to_string());
+        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        let p = run_paths(&dir);
+        let mut t = Trainer::for_start(dataset, config.clone(), i)?;
+        let mut seconds = 0.0;
+        let mut meta = CheckpointMeta {
+            start: i,
+            ..Default::default()
+        };
+        if p.checkpoint.exists() {
+            (seconds, meta) = load_checkpoint(&mut t, &dir)?;
+            if meta.start != i {
+                return Err(io_err(
+                    &p.checkpoint,
+                    format!("the checkpoint is start {}, not {i}", meta.start),
+                ));
+            }
+            TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
+        } else {
+            if let (Some(g), false) = (&opts.init, opts.resume) {
+                t.replace_gaussians(g.clone())?;
+            }
+            if p.log.exists() {
+                std::fs::remove_file(&p.log).map_err(|e| io_err(&p.log, e))?;
+            }
+        }
+        let loss = match meta.select_loss {
+            Some(l) => l,
+            None => {
+                let mut log = TrainLog::open(&p.log).map_err(|e| io_err(&p.log, e))?;
+                let mut progress = FitProgress {
+                    report: report_progress,
+                    offset: i * s.select_at,
+                    total: fit_total,
+                    start: Some((i, n)),
+                };
+                seconds = train_to(
+                    &mut t,
+                    &dir,
+                    &mut log,
+                    end,
+                    seconds,
+                    &meta,
+                    phase_time,
+                    &mut progress,
+                )?;
+                if t.step < s.select_at {
+                    save_checkpoint(&t, &dir, seconds, &meta)?;
+                    let rep = report(&t, opts, seconds, phase_time, None, f64::NAN, None);
+                    return Ok(StartsOutcome::Stopped(Box::new(rep)));
+                }
+                let l = views
+                    .loss(
+                        &t.model,
+                        &t.raster,
+                        &t.replicate_options(),
+                        config.lambda_dssim,
+                    )
+                    .map_err(|e| TrainError::Render {
+                        step: t.step,
+                        message: e.to_string(),
+                    })?;
+                meta.select_loss = Some(l);
+                save_checkpoint(&t, &dir, seconds, &meta)?;
+                l
+            }
+        };
+        losses.push(loss);
+        seeds.push(t.seed);
+        seconds_all += seconds;
+    }
+    // A start whose loss is not a number never wins.
+    let key = |l: f64| if l.is_nan() { f64::INFINITY } else { l };
+    let chosen = (0..losses.len())
+        .min_by(|&a, &b| key(losses[a]).total_cmp(&key(losses[b])).then(a.cmp(&b)))
+        .unwrap_or(0) as u64;
+    let dir = opts.run_dir.join(STARTS_DIR).join(chosen.to_string());
+    let mut t = Trainer::for_start(dataset, config.clone(), chosen)?;
+    load_checkpoint(&mut t, &dir)?;
+    Ok(StartsOutcome::Chosen {
+        trainer: Box::new(t),
+        choice: StartChoice {
+            select_at: s.select_at,
+            seeds,
+            losses,
+            chosen,
+        },
+        seconds: seconds_all,
+    })
+}
+
+/// Fits `dataset` and writes the run folder; returns the report.
+pub fn fit(
+    dataset: &Dataset,
+    opts: &FitOptions,
+    progress: &mut dyn FnMut(&StepInfo),
+) -> Result<RunReport, TrainError> {
+    let dir = &opts.run_dir;
+    let p = run_paths(dir);
+    let starts_dir = dir.join(STARTS_DIR);
+    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    let mut config = opts.config.clone();
+    if opts.resume {
+        let text = std::fs::read_to_string(&p.config).map_err(|e| io_err(&p.config, e))?;
+        config = serde_json::from_str(&text).map_err(|e| io_err(&p.config, e))?;
+    } else if (p.checkpoint.exists() || starts_dir.exists()) && !opts.force {
+        return Err(TrainError::Io(format!(
+            "{} already holds a run (use --resume to continue it or --force to start over)",
+            dir.display()
+        )));
+    }
+    if config.spawn.is_some() {
+        // The ablation's single screw is fixed: there is nothing to discover.
+        config.starts = 1;
+    }
+    config.check().map_err(|e| io_err(&p.config, e))?;
+    let n_starts = config.starts;
+    let schedule = config.resolved();
+    let fit_total = schedule.iterations + (n_starts - 1) * schedule.select_at;
+    let mut phase_time = PhaseTime::new();
+    let mut seconds_before = 0.0;
+    let mut resumed_at = None;
+    let mut meta = CheckpointMeta::default();
+    let mut t = Trainer::new(dataset, config.clone())?;
+    if opts.resume && p.checkpoint.exists() {
+        (seconds_before, meta) = load_checkpoint(&mut t, dir)?;
+        resumed_at = Some(t.step);
+        TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
+    } else {
+        let json = serde_json::to_vec_pretty(&config).map_err(|e| io_err(&p.config, e))?;
+        write_atomic(&p.config, &json)?;
+        if p.log.exists() {
+            std::fs::remove_file(&p.log).map_err(|e| io_err(&p.log, e))?;
+        }
+        if !opts.resume && starts_dir.exists() {
+            std::fs::remove_dir_all(&starts_dir).map_err(|e| io_err(&starts_dir, e))?;
+        }
+        if n_starts > 1 {
+            match run_starts(dataset, &config, opts, &mut phase_time, progress)? {
+                StartsOutcome::Stopped(rep) => return Ok(*rep),
+                StartsOutcome::Chosen {
+                    trainer,
+                    choice,
+                    seconds,
+                } => {
+                    t = *trainer;
+                    let won = run_paths(&starts_dir.join(choice.chosen.to_string()));
+                    let bytes = std::fs::read(&won.log).map_err(|e| io_err(&won.log, e))?;
+                    write_atomic(&p.log, &bytes)?;
+                    meta = CheckpointMeta {
+                        start: choice.chosen,
+                        starts: Some(choice),
+                        select_loss: None,
+                    };
+                    seconds_before = seconds;
+                    save_checkpoint(&t, dir, seconds_before, &meta)?;
+                    // The run's own checkpoint now holds the chosen start;
+                    // the starts keep their logs.
+                    for i in 0..n_starts {
+                        let sp = run_paths(&starts_dir.join(i.to_string()));
+                        for f in [&sp.checkpoint, &sp.optimizer] {
+                            if f.exists() {
+                                std::fs::remove_file(f).map_err(|e| io_err(f, e))?;
+                            }
+                        }
+                    }
+                }
+            }
+        } else {
+            init_gaussians(&mut t, opts)?;
+        }
+    }
+    let mut log = TrainLog::open(&p.log).map_err(|e| io_err(&p.log, e))?;
+    let total = t.schedule.iterations;
+    let end = opts.stop_after.map_or(total, |s| s.min(total));
+    let mut fp = FitProgress {
+        report: progress,
+        offset: (n_starts - 1) * schedule.select_at,
+        total: fit_total,
+        start: None,
+    };
+    let seconds = train_to(
+        &mut t,
+        dir,
+        &mut log,
+        end,
+        seconds_before,
+        &meta,
+        &mut phase_time,
+        &mut fp,
+    )?;
+    save_checkpoint(&t, dir, seconds, &meta)?;
+    let choice = meta.starts.as_ref();
     if t.step < total {
         // Stopped early on request: the checkpoint is the result.
-        return Ok(report(&t, opts, seconds, &phase_time, resumed_at, f64::NAN));
+        return Ok(report(
+            &t,
+            opts,
+            seconds,
+            &phase_time,
+            resumed_at,
+            f64::NAN,
+            choice,
+        ));
     }
     let extra = serde_json::json!({
         "configurations": dataset.configurations.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
@@ -163,7 +448,15 @@ pub fn fit(
     });
     save_model(&p.model, &t.model, &extra).map_err(|e| io_err(&p.model, e))?;
     let train_psnr = training_psnr(&t)?;
-    let rep = report(&t, opts, seconds, &phase_time, resumed_at, train_psnr);
+    let rep = report(
+        &t,
+        opts,
+        seconds,
+        &phase_time,
+        resumed_at,
+        train_psnr,
+        choice,
+    );
     let json = serde_json::to_vec_pretty(&rep).map_err(|e| io_err(&p.report, e))?;
     write_atomic(&p.report, &json)?;
     if let Ok(records) = read_log(&p.log) {
@@ -174,6 +467,14 @@ pub fn fit(
         write_atomic(&p.curves, &png)?;
     }
     Ok(rep)
+}
+
+/// A fresh single start begins from the given Gaussians, if any.
+fn init_gaussians(t: &mut Trainer<'_>, opts: &FitOptions) -> Result<(), TrainError> {
+    if let (Some(g), false) = (&opts.init, opts.resume) {
+        t.replace_gaussians(g.clone())?;
+    }
+    Ok(())
 }
 
 /// Mean PSNR of the model over every training image.
@@ -209,9 +510,10 @@ fn report(
     t: &Trainer<'_>,
     opts: &FitOptions,
     seconds: f64,
-    phase_time: &BTreeMap<String, (f64, u64)>,
+    phase_time: &PhaseTime,
     resumed_at: Option<u64>,
     train_psnr: f64,
+    starts: Option<&StartChoice>,
 ) -> RunReport {
     let base = (0..t.model.gaussians.len())
         .filter(|&i| t.model.dominant_part(i) == 0)
@@ -248,6 +550,7 @@ fn report(
             "folds": t.folds,
             "splits": t.splits,
             "pruned_invisible": t.pruned_invisible,
+            "starts": starts,
         }),
     }
 }

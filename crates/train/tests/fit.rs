@@ -127,3 +127,105 @@ fn existing_run_is_not_overwritten_without_force() {
     let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
     assert!(err.contains("--resume"), "{err}");
 }
+
+/// The tiny schedule with the opacity resets moved past the comparison at
+/// step 30, so that the starts render something there.
+fn starts_opts(dir: &std::path::Path, resume: bool, stop_after: Option<u64>) -> FitOptions {
+    let mut o = opts(dir, resume, stop_after);
+    o.config.densify_from = 16_000;
+    o.config.opacity_reset_every = 1_000_000;
+    o
+}
+
+fn starts_of(rep: &screwsplat_train::RunReport) -> (Vec<u64>, Vec<f64>, u64) {
+    let s = &rep.extra["starts"];
+    let seeds = s["seeds"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let losses = s["losses"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    (seeds, losses, s["chosen"].as_u64().unwrap())
+}
+
+#[test]
+fn the_start_with_the_lowest_loss_goes_on_as_a_single_start_of_its_seed_would() {
+    let ds = tiny("drawer", 2);
+    let a = tempfile::tempdir().unwrap();
+    let rep = fit(&ds, &starts_opts(a.path(), false, None), &mut |_| {}).unwrap();
+    let (seeds, losses, chosen) = starts_of(&rep);
+    assert_eq!(seeds.len(), 3);
+    assert_eq!(seeds[0], config().seed, "start 0 keeps the fit's seed");
+    assert!(seeds[1] != seeds[0] && seeds[2] != seeds[0] && seeds[1] != seeds[2]);
+    let best = losses.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert_eq!(losses[chosen as usize], best, "{losses:?}");
+    assert!(
+        losses.iter().any(|&l| l != best),
+        "the starts differ: {losses:?}"
+    );
+    for i in 0..3 {
+        let d = a.path().join("starts").join(i.to_string());
+        assert!(
+            d.join("train_log.jsonl").is_file(),
+            "start {i} keeps its log"
+        );
+        assert!(
+            !d.join("checkpoint.ssm").exists(),
+            "start {i}'s checkpoint is gone"
+        );
+    }
+    // One start seeded as the chosen one is the same run, step for step.
+    let b = tempfile::tempdir().unwrap();
+    let mut one = starts_opts(b.path(), false, None);
+    one.config.starts = 1;
+    one.config.seed = seeds[chosen as usize];
+    let single = fit(&ds, &one, &mut |_| {}).unwrap();
+    assert!(single.extra["starts"].is_null());
+    let ma = std::fs::read(a.path().join("model.ssm")).unwrap();
+    let mb = std::fs::read(b.path().join("model.ssm")).unwrap();
+    assert!(
+        ma == mb,
+        "the chosen start did not continue as its single-start run"
+    );
+    assert_eq!(
+        std::fs::read_to_string(a.path().join("train_log.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        std::fs::read_to_string(b.path().join("train_log.jsonl"))
+            .unwrap()
+            .lines()
+            .count()
+    );
+}
+
+#[test]
+fn a_fit_stopped_among_its_starts_resumes_to_the_same_model() {
+    let ds = tiny("drawer", 2);
+    let a = tempfile::tempdir().unwrap();
+    let b = tempfile::tempdir().unwrap();
+    let full = fit(&ds, &starts_opts(a.path(), false, None), &mut |_| {}).unwrap();
+    // Stops start 0 at step 20 of 30; the resume finishes it, trains the
+    // other two and goes on with the chosen one.
+    fit(&ds, &starts_opts(b.path(), false, Some(20)), &mut |_| {}).unwrap();
+    assert!(b.path().join("starts/0/checkpoint.ssm").is_file());
+    assert!(!b.path().join("checkpoint.ssm").exists());
+    let resumed = fit(&ds, &starts_opts(b.path(), true, None), &mut |_| {}).unwrap();
+    assert_eq!(starts_of(&full), starts_of(&resumed));
+    let ma = std::fs::read(a.path().join("model.ssm")).unwrap();
+    let mb = std::fs::read(b.path().join("model.ssm")).unwrap();
+    assert!(ma == mb, "resumed model differs from the uninterrupted one");
+    // Without --resume or --force the starts are not overwritten either.
+    let c = tempfile::tempdir().unwrap();
+    fit(&ds, &starts_opts(c.path(), false, Some(20)), &mut |_| {}).unwrap();
+    let mut o = starts_opts(c.path(), false, None);
+    o.force = false;
+    let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
+    assert!(err.contains("--resume"), "{err}");
+}
