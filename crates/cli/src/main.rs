@@ -448,6 +448,10 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     if splits > 0 {
         println!("split {splits} screw(s) carrying two parts at the pruning step");
     }
+    let retyped = rep.extra["retyped"].as_array().map_or(0, |s| s.len());
+    if retyped > 0 {
+        println!("turned {retyped} hinge(s) moving their part as a slide into slides");
+    }
     println!("recovered joints: {}", rep.joints.len());
     for (i, j) in rep.joints.iter().enumerate() {
         let evidence = match j.fold_cost {

@@ -2,7 +2,7 @@
 //! re-posing to a reference configuration (periodic re-initialisation) and
 //! screw pruning.
 
-use crate::params::{JointAngles, PartGaussians, Screws, sigmoid};
+use crate::params::{JointAngles, PartGaussians, ScrewPrimitive, Screws, sigmoid};
 use glam::{DQuat, DVec3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -482,6 +482,37 @@ impl Model {
     }
 }
 
+impl Model {
+    /// Replaces screw `j` by `primitive`, which may be of the other kind,
+    /// with value `values[k]` in configuration `k`; its part's Gaussians and
+    /// confidence stay. Returns `false` (changing nothing) when `j` is out of
+    /// range or `values` does not hold one finite value per configuration.
+    pub fn retype_screw(&mut self, j: usize, primitive: ScrewPrimitive, values: &[f64]) -> bool {
+        let (ns, k) = (self.screws.len(), self.n_configs());
+        if j >= ns || values.len() != k || values.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        let old = std::mem::take(&mut self.angles);
+        self.screws.items[j] = ScrewPrimitive {
+            gamma_logit: self.screws.items[j].gamma_logit,
+            fixed_confidence: self.screws.items[j].fixed_confidence,
+            ..primitive
+        };
+        let mut angles = JointAngles::with_map(k, &self.screws.kinds(), old.map());
+        for (c, &value) in values.iter().enumerate() {
+            for t in 0..ns {
+                if t == j {
+                    angles.set_angle(c, t, value);
+                } else {
+                    angles.raw[c * ns + t] = old.raw(c, t);
+                }
+            }
+        }
+        self.angles = angles;
+        true
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -489,6 +520,40 @@ mod tests {
     use glam::DVec3;
     use screwsplat_math::{Camera, Intrinsics, Screw};
     use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+
+    #[test]
+    fn a_retyped_screw_takes_its_new_kind_and_values_and_nothing_else_moves() {
+        let mut m = one_hot_model();
+        for k in 0..3 {
+            m.angles.set_angle(k, 0, 0.1 * k as f64);
+            m.angles.set_angle(k, 1, 0.02 * k as f64);
+        }
+        let before = m.clone();
+        let slide = crate::ScrewPrimitive::new(Screw::prismatic(DVec3::X), 0.5);
+        assert!(!m.retype_screw(2, slide, &[0.0; 3]), "no screw 2");
+        assert!(
+            !m.retype_screw(0, slide, &[0.0; 2]),
+            "one value per configuration"
+        );
+        assert!(!m.retype_screw(0, slide, &[0.0, f64::NAN, 0.0]));
+        assert_eq!(m, before, "a refused retype changes nothing");
+        assert!(m.retype_screw(0, slide, &[0.0, 0.05, -0.05]));
+        assert_eq!(m.screws.items[0].kind, ScrewKind::Prismatic);
+        assert_eq!(
+            m.angles.kinds(),
+            &[ScrewKind::Prismatic, ScrewKind::Prismatic]
+        );
+        assert_eq!(
+            m.screws.items[0].gamma_logit,
+            before.screws.items[0].gamma_logit
+        );
+        for (k, v) in [0.0, 0.05, -0.05].into_iter().enumerate() {
+            assert!((m.angles.angle(k, 0) - v).abs() < 1e-6);
+            assert_eq!(m.angles.raw(k, 1), before.angles.raw(k, 1));
+        }
+        assert_eq!(m.gaussians, before.gaussians);
+        m.angles.validate(&m.screws).unwrap();
+    }
 
     /// A small model whose Gaussians each belong to exactly one part.
     fn one_hot_model() -> Model {

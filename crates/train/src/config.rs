@@ -114,6 +114,13 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
     #[serde(default)]
     pub split_parts: bool,
+    /// After the fold search and the splits, try each hinge whose axis
+    /// lies far from its part (a drawer carried about a distant line) as
+    /// the slide that moves the part alike, and keep the slide when the
+    /// image loss is no higher. `false` keeps every screw's type.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
+    #[serde(default)]
+    pub retype_slides: bool,
     /// Smallest relative loss decrease for which a split is kept.
     #[arg(long, default_value_t = 0.05, value_parser = non_negative, help_heading = "Screws")]
     #[serde(default = "five_hundredths")]
@@ -229,6 +236,7 @@ impl Default for TrainConfig {
             angle_lr_scale: None,
             joint_refine: true,
             split_parts: true,
+            retype_slides: true,
             split_gain: 0.05,
             refit_steps: 300,
             refine_lr_start: 1.0,

@@ -121,6 +121,8 @@ pub struct Trainer<'a> {
     pub folds: crate::redundancy::FoldSearch,
     /// Screws split at the pruning step, in order.
     pub splits: Vec<crate::split::SplitDecision>,
+    /// Hinges that became slides at the pruning step.
+    pub retyped: Vec<crate::retype::RetypeDecision>,
     /// Invisible Gaussians removed at the pruning step.
     pub pruned_invisible: usize,
 }
@@ -253,6 +255,7 @@ impl<'a> Trainer<'a> {
             window: Window::default(),
             folds: Default::default(),
             splits: Vec::new(),
+            retyped: Vec::new(),
             pruned_invisible: 0,
         })
     }
@@ -532,6 +535,16 @@ impl<'a> Trainer<'a> {
                         costs.push(d.gain);
                     }
                 }
+                if self.config.retype_slides {
+                    self.retyped = crate::retype::retype_slides(
+                        &mut self.model,
+                        &views,
+                        &self.raster,
+                        &ropts,
+                        cfg.lambda_dssim,
+                    )
+                    .map_err(render_err)?;
+                }
                 if self.config.refit_steps > 0 {
                     let started = Instant::now();
                     self.refit_folds(&views, &cfg, &ropts)?;
@@ -552,7 +565,7 @@ impl<'a> Trainer<'a> {
     /// screws whose cheapest fold cost lies between the fold tolerance and
     /// [`WEAK_FOLD_COST`] are taken most hidden first (the smallest share
     /// of their largest coverage in some configuration); each one's
-    /// shortlisted folds are trained for `refit_steps` steps from here, as
+    /// shortlisted folds into other screws are trained for `refit_steps` steps from here, as
     /// is the unfolded model, and the first screw whose cheapest trained
     /// fold is within the tolerance of the unfolded model's loss is folded;
     /// then the search repeats. The fold search judges a fold with every
@@ -596,10 +609,16 @@ impl<'a> Trainer<'a> {
             let search = crate::redundancy::searches_values(&self.model);
             let mut applied = false;
             for (_, j) in suspects {
+                // A face that one configuration never shows belongs to a
+                // moving part, so the second look only hands a screw to
+                // another screw: freezing a part into the base once the
+                // Gaussians around it have adapted removed the Blender
+                // cabinet's door (+11 % after the refit, within tolerance).
                 let list = crate::redundancy::shortlist(
                     &self.model,
                     j,
                     search,
+                    true,
                     views,
                     &self.raster,
                     ropts,
@@ -663,6 +682,7 @@ impl<'a> Trainer<'a> {
             window: Window::default(),
             folds: Default::default(),
             splits: Vec::new(),
+            retyped: Vec::new(),
             pruned_invisible: 0,
         };
         for _ in 0..self.config.refit_steps {

@@ -9,6 +9,7 @@ pub mod fit;
 pub mod log;
 pub mod redundancy;
 pub mod report;
+pub mod retype;
 pub mod run;
 pub mod split;
 

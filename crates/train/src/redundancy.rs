@@ -469,11 +469,14 @@ fn candidates(model: &Model, j: usize, max_axis_deg: f64) -> Vec<FoldTarget> {
 /// Screw `j`'s cheapest folds, at most [`SHORTLIST`] of them, each with
 /// its loss on every [`COARSE_VIEW_STRIDE`]-th view and the folded model.
 /// With `search`, a fold into a screw that is not a duplicate searches that
-/// screw's values where `j` moved ([`revalue_after_fold`]).
+/// screw's values where `j` moved ([`revalue_after_fold`]); with
+/// `into_screws_only`, folds into the base are left out.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn shortlist(
     model: &Model,
     j: usize,
     search: bool,
+    into_screws_only: bool,
     views: &FoldViews<'_>,
     raster: &RasterConfig,
     ropts: &ReplicateOptions,
@@ -482,6 +485,9 @@ pub(crate) fn shortlist(
     let lambda = cfg.lambda_dssim;
     let mut shortlist: Vec<(f64, FoldTarget, Model)> = Vec::new();
     for target in candidates(model, j, cfg.max_axis_deg) {
+        if into_screws_only && matches!(target, FoldTarget::Base { .. }) {
+            continue;
+        }
         let mut trial = model.clone();
         if !trial.fold_screw(j, target) {
             continue;
@@ -568,7 +574,7 @@ pub fn fold_redundant(
             if model.screws.items[j].fixed_confidence {
                 continue;
             }
-            let shortlist = shortlist(model, j, search, views, raster, ropts, cfg)?;
+            let shortlist = shortlist(model, j, search, false, views, raster, ropts, cfg)?;
             // A fold dearer than this screw's cheapest so far changes
             // neither its cost nor the best fold.
             let mut cheapest = f64::INFINITY;

@@ -89,6 +89,7 @@ fn save_checkpoint(
         "seconds": seconds,
         "folds": t.folds,
         "splits": t.splits,
+        "retyped": t.retyped,
         "pruned_invisible": t.pruned_invisible,
         "start": meta.start,
         "starts": meta.starts,
@@ -135,6 +136,7 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
     t.step = extra["step"].as_u64().unwrap_or(0);
     t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
     t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
+    t.retyped = serde_json::from_value(extra["retyped"].clone()).unwrap_or_default();
     t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
     Ok((extra["seconds"].as_f64().unwrap_or(0.0), meta))
 }
@@ -549,6 +551,7 @@ fn report(
             "resumed_at": resumed_at,
             "folds": t.folds,
             "splits": t.splits,
+            "retyped": t.retyped,
             "pruned_invisible": t.pruned_invisible,
             "starts": starts,
         }),

@@ -1,13 +1,15 @@
 //! Folding and splitting on scenes built by hand: a door whose value in
 //! one configuration went wrong while an extra screw showed it there is
 //! folded into one screw with the right value; two drawers that one slide
-//! carried are split apart, each with its own values.
+//! carried are split apart, each with its own values; a drawer that a
+//! far hinge carried becomes a slide.
 
 use glam::DVec3;
 use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, Screw};
 use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
 use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
+use screwsplat_train::retype::retype_slides;
 use screwsplat_train::split::{SplitDecision, split_merged};
 
 mod common;
@@ -275,5 +277,52 @@ fn one_rigid_part_is_not_split() {
     let mut model = truth.clone();
     let splits = split_on(&mut model, &ds);
     assert!(splits.is_empty(), "{splits:?}");
+    assert_eq!(model, truth);
+}
+
+#[test]
+fn a_drawer_carried_by_a_far_hinge_becomes_its_slide() {
+    // Both fronts on one slide along z in the truth.
+    let truth = drawers(true);
+    let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| vec![v[0]]).collect();
+    let ds = dataset_with(&truth, &values);
+    let views = FoldViews::new(&ds, 6);
+    let lambda = FoldConfig::default().lambda_dssim;
+    let loss = |m: &Model| views.loss(m, &raster(), &ropts(), lambda).unwrap();
+    // The broken fit: a hinge along y 1.5 units from the fronts' centre
+    // moves them along z too, tilting them by up to 4.6 degrees.
+    let mut broken = truth.clone();
+    let lever = 1.5;
+    let hinge = Screw::revolute(DVec3::Y, DVec3::new(0.22 - lever, 0.0, 0.0));
+    broken.screws.items[0] = ScrewPrimitive::new(hinge, 0.95);
+    let mut angles = JointAngles::for_screws(3, &broken.screws);
+    for (k, v) in DRAWER_VALUES.iter().enumerate() {
+        angles.set_angle(k, 0, -(v[0] / lever).asin());
+    }
+    broken.angles = angles;
+    let before = loss(&broken);
+    let decisions = retype_slides(&mut broken, &views, &raster(), &ropts(), lambda).unwrap();
+    assert_eq!(decisions.len(), 1, "{decisions:?}");
+    assert!(decisions[0].lever > 3.0, "{decisions:?}");
+    let slide = broken.screws.screw(0);
+    assert_eq!(slide.kind, screwsplat_math::ScrewKind::Prismatic);
+    let dir = slide.direction();
+    assert!(dir.z.abs() > 0.999, "{dir}");
+    for (k, v) in DRAWER_VALUES.iter().enumerate() {
+        let got = broken.angles.angle(k, 0) * dir.z;
+        assert!((got - v[0]).abs() < 0.005, "config {k}: {got} vs {}", v[0]);
+    }
+    assert!(loss(&broken) < before, "{} vs {before}", loss(&broken));
+}
+
+#[test]
+fn a_door_hinged_at_its_edge_keeps_its_hinge() {
+    let truth = scene(false);
+    let ds = dataset(&truth);
+    let views = FoldViews::new(&ds, 6);
+    let lambda = FoldConfig::default().lambda_dssim;
+    let mut model = truth.clone();
+    let decisions = retype_slides(&mut model, &views, &raster(), &ropts(), lambda).unwrap();
+    assert!(decisions.is_empty(), "{decisions:?}");
     assert_eq!(model, truth);
 }
