@@ -565,7 +565,8 @@ impl<'a> Trainer<'a> {
     /// screws whose cheapest fold cost lies between the fold tolerance and
     /// [`WEAK_FOLD_COST`] are taken most hidden first (the smallest share
     /// of their largest coverage in some configuration); each one's
-    /// shortlisted folds into other screws are trained for `refit_steps` steps from here, as
+    /// shortlisted folds (into the base only for a part that some
+    /// configuration all but hides) are trained for `refit_steps` steps from here, as
     /// is the unfolded model, and the first screw whose cheapest trained
     /// fold is within the tolerance of the unfolded model's loss is folded;
     /// then the search repeats. The fold search judges a fold with every
@@ -608,17 +609,16 @@ impl<'a> Trainer<'a> {
             let before = self.refit_loss(self.model.clone(), views, ropts)?;
             let search = crate::redundancy::searches_values(&self.model);
             let mut applied = false;
-            for (_, j) in suspects {
-                // A face that one configuration never shows belongs to a
-                // moving part, so the second look only hands a screw to
-                // another screw: freezing a part into the base once the
-                // Gaussians around it have adapted removed the Blender
-                // cabinet's door (+11 % after the refit, within tolerance).
+            for (hidden, j) in suspects {
+                // Only a screw whose part some configuration all but hides
+                // may go to the base: the Blender cabinet's door (a share
+                // of 0.21) cost 11 % there after the refit, within the
+                // tolerance, while the spurious slides folded so had 0.004.
                 let list = crate::redundancy::shortlist(
                     &self.model,
                     j,
                     search,
-                    true,
+                    hidden >= MAX_HIDDEN_SHARE_INTO_BASE,
                     views,
                     &self.raster,
                     ropts,
@@ -760,6 +760,10 @@ impl<'a> Trainer<'a> {
     }
 }
 
+/// Largest [`hidden_share`] of a screw that the second look at weak
+/// screws may fold into the base.
+pub const MAX_HIDDEN_SHARE_INTO_BASE: f64 = 0.05;
+
 /// How hidden a part is: its smallest coverage over the configurations as
 /// a share of its largest (0 for a part out of sight in some
 /// configuration, as a screw that only hides a face carries it).
@@ -852,7 +856,16 @@ pub struct RunPaths {
 
 #[cfg(test)]
 mod tests {
-    use super::start_seed;
+    use super::{MAX_HIDDEN_SHARE_INTO_BASE, hidden_share, start_seed};
+
+    #[test]
+    fn a_part_out_of_sight_in_one_configuration_has_a_hidden_share_of_zero() {
+        assert_eq!(hidden_share(&[0.0, 5.0, 3.0]), 0.0);
+        assert_eq!(hidden_share(&[2.0, 4.0]), 0.5);
+        assert_eq!(hidden_share(&[0.0, 0.0]), 0.0);
+        // The measured cases the base threshold separates.
+        const { assert!(0.004 < MAX_HIDDEN_SHARE_INTO_BASE && MAX_HIDDEN_SHARE_INTO_BASE < 0.21) };
+    }
 
     #[test]
     fn start_zero_keeps_the_seed_and_other_starts_get_their_own() {
