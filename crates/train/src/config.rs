@@ -146,11 +146,12 @@ pub struct TrainConfig {
     /// Independent starts trained up to `--select-at`, each from its own
     /// random Gaussians and screws; the one whose fold-view loss is lowest
     /// there goes on to the end. Whether a far motion (a lid opening 180
-    /// degrees) is found depends on the start, and by that step its
-    /// loss tells. 1 is the official single start.
+    /// degrees) is found depends on the start; 3 found it on every seed
+    /// tried of the Blender laptop, but picked a failing start on one fit
+    /// of the built-in fridge-wide. 1 is the official single start.
     #[arg(
         long,
-        default_value_t = 3,
+        default_value_t = 1,
         value_parser = clap::value_parser!(u64).range(1..=MAX_STARTS as u64),
         help_heading = "Screws"
     )]
@@ -230,7 +231,7 @@ impl Default for TrainConfig {
             min_range_prismatic: 0.03,
             fold_tolerance: 0.15,
             fold_views: 12,
-            starts: 3,
+            starts: 1,
             select_at: 15_000,
             motion_lr_scale: None,
             angle_lr_scale: None,
@@ -435,7 +436,10 @@ mod tests {
 
     #[test]
     fn starts_must_be_compared_before_screw_pruning() {
-        let mut c = TrainConfig::default();
+        let mut c = TrainConfig {
+            starts: 3,
+            ..TrainConfig::default()
+        };
         assert_eq!(c.resolved().select_at, 4000);
         c.select_at = 20_001;
         let e = c.check().unwrap_err();

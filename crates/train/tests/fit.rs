@@ -132,6 +132,7 @@ fn existing_run_is_not_overwritten_without_force() {
 /// step 30, so that the starts render something there.
 fn starts_opts(dir: &std::path::Path, resume: bool, stop_after: Option<u64>) -> FitOptions {
     let mut o = opts(dir, resume, stop_after);
+    o.config.starts = 3;
     o.config.densify_from = 16_000;
     o.config.opacity_reset_every = 1_000_000;
     o
