@@ -359,8 +359,7 @@ fn fit_dataset(
     quiet: bool,
     init: Option<screwsplat_model::PartGaussians>,
 ) -> Result<RunReport> {
-    let sched = config.resolved();
-    let total = sched.iterations + config.starts.saturating_sub(1) * sched.select_at;
+    let total = config.fit_steps();
     let pb = if quiet {
         ProgressBar::hidden()
     } else {

@@ -378,6 +378,13 @@ impl TrainConfig {
         (a + (b - a) * t).exp() as f32
     }
 
+    /// Training steps of the whole fit: every start up to the comparison
+    /// step, then the chosen one to the end.
+    pub fn fit_steps(&self) -> u64 {
+        let s = self.resolved();
+        s.iterations + self.starts.saturating_sub(1) * s.select_at
+    }
+
     /// The extra learning-rate multiplier for joint angles of this preset.
     pub fn angle_lr_scale(&self) -> f32 {
         self.angle_lr_scale.unwrap_or(match self.preset {

@@ -115,9 +115,13 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
             t.dataset.configurations.len()
         )));
     }
+    // A damaged record of the starts is refused rather than dropped: the
+    // report would lose which start the fit continued.
+    let starts = serde_json::from_value(extra["starts"].clone())
+        .map_err(|e| io_err(&p.checkpoint, format!("its record of the starts: {e}")))?;
     let meta = CheckpointMeta {
         start: extra["start"].as_u64().unwrap_or(0),
-        starts: serde_json::from_value(extra["starts"].clone()).unwrap_or(None),
+        starts,
         select_loss: extra["select_loss"].as_f64(),
     };
     if meta.start >= t.config.starts.max(1) {
@@ -233,7 +237,7 @@ fn run_starts<'a>(
 ) -> Result<StartsOutcome<'a>, TrainError> {
     let s = config.resolved();
     let n = config.starts;
-    let fit_total = s.iterations + (n - 1) * s.select_at;
+    let fit_total = config.fit_steps();
     let views = crate::redundancy::FoldViews::new(dataset, config.fold_views);
     let (mut losses, mut seeds) = (Vec::new(), Vec::new());
     let mut seconds_all = 0.0;
@@ -357,7 +361,7 @@ pub fn fit(
     config.check().map_err(|e| io_err(&p.config, e))?;
     let n_starts = config.starts;
     let schedule = config.resolved();
-    let fit_total = schedule.iterations + (n_starts - 1) * schedule.select_at;
+    let fit_total = config.fit_steps();
     let mut phase_time = PhaseTime::new();
     let mut seconds_before = 0.0;
     let mut resumed_at = None;
