@@ -421,8 +421,10 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
             .iter()
             .map(|v| v.as_f64().map_or("-".into(), |x| format!("{x:.4}")))
             .collect();
+        let w = (at / screwsplat_train::config::SELECT_WINDOW_DIVISOR).max(1);
         println!(
-            "{} starts compared at step {at} (fold-view losses {}): start {} went on",
+            "{} starts compared at step {at} (mean training loss of its last {w} steps: {}): \
+             start {} went on",
             losses.len(),
             l.join(", "),
             chosen + 1

@@ -144,11 +144,10 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
     pub fold_views: usize,
     /// Independent starts trained up to `--select-at`, each from its own
-    /// random Gaussians and screws; the one whose fold-view loss is lowest
-    /// there goes on to the end. Whether a far motion (a lid opening 180
-    /// degrees) is found depends on the start; 3 found it on every seed
-    /// tried of the Blender laptop, but picked a failing start on one fit
-    /// of the built-in fridge-wide. 1 is the official single start.
+    /// random Gaussians and screws; the one whose training loss over the
+    /// last eighth of those steps is lowest goes on to the end. Whether a
+    /// far motion (a lid opening 180 degrees) is found depends on the
+    /// start. 1 is the official single start.
     #[arg(
         long,
         default_value_t = 1,
@@ -354,6 +353,21 @@ pub struct Schedule {
     /// Step at which independent starts are compared.
     #[serde(default)]
     pub select_at: u64,
+}
+
+/// The starts are compared on their mean training objective over the last
+/// `select_at / SELECT_WINDOW_DIVISOR` steps before `select_at` (500 of the
+/// fast schedule's 4,000, 1,875 of the paper's 15,000): about two passes
+/// over 48 views of five configurations, all after the last opacity reset.
+pub const SELECT_WINDOW_DIVISOR: u64 = 8;
+
+impl Schedule {
+    /// Steps `(select_at - window, select_at]` whose training objective
+    /// decides between the starts.
+    pub fn select_window(&self) -> std::ops::RangeInclusive<u64> {
+        let w = (self.select_at / SELECT_WINDOW_DIVISOR).max(1);
+        self.select_at.saturating_sub(w) + 1..=self.select_at
+    }
 }
 
 impl TrainConfig {

@@ -57,7 +57,8 @@ pub struct StartChoice {
     pub select_at: u64,
     /// Each start's seed.
     pub seeds: Vec<u64>,
-    /// Each start's fold-view loss at `select_at`.
+    /// Each start's mean training objective (image loss and parsimony)
+    /// over the steps of [`crate::Schedule::select_window`].
     pub losses: Vec<f64>,
     /// The start with the lowest loss (the first of equals), which the fit
     /// continued.
@@ -71,8 +72,12 @@ struct CheckpointMeta {
     start: u64,
     /// The comparison of the starts, once made.
     starts: Option<StartChoice>,
-    /// A start's fold-view loss, once it reached the comparison step.
+    /// A start's loss for the comparison, once it reached the comparison
+    /// step.
     select_loss: Option<f64>,
+    /// The training objective summed over the steps of the comparison
+    /// window done so far, and their number.
+    window: (f64, u64),
 }
 
 fn save_checkpoint(
@@ -94,6 +99,7 @@ fn save_checkpoint(
         "start": meta.start,
         "starts": meta.starts,
         "select_loss": meta.select_loss,
+        "select_window": [meta.window.0, meta.window.1],
     });
     // The model is written last: a checkpoint counts once its model exists
     // and names the step the optimiser file was saved at.
@@ -123,6 +129,10 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
         start: extra["start"].as_u64().unwrap_or(0),
         starts,
         select_loss: extra["select_loss"].as_f64(),
+        window: (
+            extra["select_window"][0].as_f64().unwrap_or(0.0),
+            extra["select_window"][1].as_u64().unwrap_or(0),
+        ),
     };
     if meta.start >= t.config.starts.max(1) {
         return Err(io_err(
@@ -166,11 +176,13 @@ fn train_to(
     log: &mut TrainLog,
     end: u64,
     seconds_before: f64,
-    meta: &CheckpointMeta,
+    meta: &mut CheckpointMeta,
     phase_time: &mut PhaseTime,
     progress: &mut FitProgress<'_>,
 ) -> Result<f64, TrainError> {
     let p = run_paths(dir);
+    let window = t.schedule.select_window();
+    let compares = t.config.starts > 1 && meta.starts.is_none();
     let started = Instant::now();
     let mut window_start = Instant::now();
     let mut window_steps = 0u64;
@@ -182,6 +194,10 @@ fn train_to(
         e.0 += t0.elapsed().as_secs_f64();
         e.1 += 1;
         window_steps += 1;
+        if compares && window.contains(&t.step) {
+            meta.window.0 += loss as f64;
+            meta.window.1 += 1;
+        }
         (progress.report)(&StepInfo {
             step: t.step,
             total: t.schedule.iterations,
@@ -227,7 +243,12 @@ enum StartsOutcome<'a> {
 }
 
 /// Trains each start up to the comparison step (resuming the ones a
-/// checkpoint holds) and loads the one with the lowest fold-view loss.
+/// checkpoint holds) and loads the one with the lowest training objective
+/// over the comparison window. A start that found a far motion lowers the
+/// loss on every view that shows the part moved, so every start that went
+/// on to recover the joint had a lower mean than every one that did not
+/// (BENCHMARKS.md); a single render of a few fold views at one step ranked
+/// a failing start first on the built-in fridge-wide.
 fn run_starts<'a>(
     dataset: &'a Dataset,
     config: &TrainConfig,
@@ -238,7 +259,7 @@ fn run_starts<'a>(
     let s = config.resolved();
     let n = config.starts;
     let fit_total = config.fit_steps();
-    let views = crate::redundancy::FoldViews::new(dataset, config.fold_views);
+    let window = s.select_window();
     let (mut losses, mut seeds) = (Vec::new(), Vec::new());
     let mut seconds_all = 0.0;
     let end = s.select_at.min(opts.stop_after.unwrap_or(u64::MAX));
@@ -285,7 +306,7 @@ fn run_starts<'a>(
                     &mut log,
                     end,
                     seconds,
-                    &meta,
+                    &mut meta,
                     phase_time,
                     &mut progress,
                 )?;
@@ -294,17 +315,21 @@ fn run_starts<'a>(
                     let rep = report(&t, opts, seconds, phase_time, None, f64::NAN, None);
                     return Ok(StartsOutcome::Stopped(Box::new(rep)));
                 }
-                let l = views
-                    .loss(
-                        &t.model,
-                        &t.raster,
-                        &t.replicate_options(),
-                        config.lambda_dssim,
-                    )
-                    .map_err(|e| TrainError::Render {
-                        step: t.step,
-                        message: e.to_string(),
-                    })?;
+                let expected = window.end() - window.start() + 1;
+                if meta.window.1 != expected {
+                    return Err(io_err(
+                        &p.checkpoint,
+                        format!(
+                            "start {i} holds the training loss of {} of the steps {}..={} \
+                             it is compared on (a checkpoint of an older version?); \
+                             start the fit again with --force",
+                            meta.window.1,
+                            window.start(),
+                            window.end()
+                        ),
+                    ));
+                }
+                let l = meta.window.0 / expected as f64;
                 meta.select_loss = Some(l);
                 save_checkpoint(&t, &dir, seconds, &meta)?;
                 l
@@ -396,6 +421,7 @@ pub fn fit(
                         start: choice.chosen,
                         starts: Some(choice),
                         select_loss: None,
+                        window: (0.0, 0),
                     };
                     seconds_before = seconds;
                     save_checkpoint(&t, dir, seconds_before, &meta)?;
@@ -430,7 +456,7 @@ pub fn fit(
         &mut log,
         end,
         seconds_before,
-        &meta,
+        &mut meta,
         &mut phase_time,
         &mut fp,
     )?;

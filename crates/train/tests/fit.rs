@@ -129,13 +129,30 @@ fn existing_run_is_not_overwritten_without_force() {
 }
 
 /// The tiny schedule with the opacity resets moved past the comparison at
-/// step 30, so that the starts render something there.
+/// step 30 (on the losses of steps 28 to 30), so that the starts render
+/// something there; every step is logged.
 fn starts_opts(dir: &std::path::Path, resume: bool, stop_after: Option<u64>) -> FitOptions {
     let mut o = opts(dir, resume, stop_after);
     o.config.starts = 3;
     o.config.densify_from = 16_000;
     o.config.opacity_reset_every = 1_000_000;
+    o.config.log_every = 1;
     o
+}
+
+/// Start `i`'s logged training losses of steps `from..=to`.
+fn start_losses(run: &std::path::Path, i: usize, from: u64, to: u64) -> Vec<f64> {
+    let log = run
+        .join("starts")
+        .join(i.to_string())
+        .join("train_log.jsonl");
+    std::fs::read_to_string(log)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|r| r["step"].as_u64().is_some_and(|s| (from..=to).contains(&s)))
+        .map(|r| r["loss"].as_f64().unwrap())
+        .collect()
 }
 
 fn starts_of(rep: &screwsplat_train::RunReport) -> (Vec<u64>, Vec<f64>, u64) {
@@ -166,6 +183,16 @@ fn the_start_with_the_lowest_loss_goes_on_as_a_single_start_of_its_seed_would() 
     assert!(seeds[1] != seeds[0] && seeds[2] != seeds[0] && seeds[1] != seeds[2]);
     let best = losses.iter().cloned().fold(f64::INFINITY, f64::min);
     assert_eq!(losses[chosen as usize], best, "{losses:?}");
+    // Each start is judged by its mean training loss of steps 28 to 30.
+    for (i, &l) in losses.iter().enumerate() {
+        let logged = start_losses(a.path(), i, 28, 30);
+        assert_eq!(logged.len(), 3, "start {i}");
+        let mean = logged.iter().sum::<f64>() / 3.0;
+        assert!(
+            (l - mean).abs() <= 1e-6 * mean,
+            "start {i}: {l} against {mean}"
+        );
+    }
     assert!(
         losses.iter().any(|&l| l != best),
         "the starts differ: {losses:?}"
@@ -212,9 +239,10 @@ fn a_fit_stopped_among_its_starts_resumes_to_the_same_model() {
     let a = tempfile::tempdir().unwrap();
     let b = tempfile::tempdir().unwrap();
     let full = fit(&ds, &starts_opts(a.path(), false, None), &mut |_| {}).unwrap();
-    // Stops start 0 at step 20 of 30; the resume finishes it, trains the
-    // other two and goes on with the chosen one.
-    fit(&ds, &starts_opts(b.path(), false, Some(20)), &mut |_| {}).unwrap();
+    // Stops start 0 at step 29 of 30, inside the steps it is judged on;
+    // the resume finishes it, trains the other two and goes on with the
+    // chosen one.
+    fit(&ds, &starts_opts(b.path(), false, Some(29)), &mut |_| {}).unwrap();
     assert!(b.path().join("starts/0/checkpoint.ssm").is_file());
     assert!(!b.path().join("checkpoint.ssm").exists());
     let resumed = fit(&ds, &starts_opts(b.path(), true, None), &mut |_| {}).unwrap();
