@@ -607,7 +607,7 @@ impl<'a> Trainer<'a> {
             // shows one configuration), but not the other way round first.
             suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             let before = self.refit_loss(self.model.clone(), views, ropts)?;
-            let search = crate::redundancy::searches_values(&self.model);
+            let revalue = crate::redundancy::revalue_for(&self.model);
             let mut applied = false;
             for (hidden, j) in suspects {
                 // Only a screw whose part some configuration all but hides
@@ -617,7 +617,7 @@ impl<'a> Trainer<'a> {
                 let list = crate::redundancy::shortlist(
                     &self.model,
                     j,
-                    search,
+                    revalue,
                     hidden >= MAX_HIDDEN_SHARE_INTO_BASE,
                     views,
                     &self.raster,

@@ -252,6 +252,17 @@ const SHORTLIST: usize = 2;
 /// Values are searched after a fold only while at most this many screws
 /// are left, which bounds the search's cost.
 const REVALUE_MAX_SCREWS: usize = 6;
+/// Once values are searched, a fold into the base or into a duplicate
+/// (which never searches values) that raises the loss by less than this
+/// (relative) is applied before any value search. Screws that carry
+/// nothing visible or duplicate another cost about nothing (-1.5 % to
+/// +1.6 % on the built-in fridge-wide, whose seven screws past the paper's
+/// pruning fold into one), while searching values for every other fold of
+/// every screw took 98.7 s of one pass with six screws left there, and the
+/// search repeats after every fold. Other folds wait for the search: one
+/// into a screw that moves differently can lower the loss and still be
+/// the wrong one (a door folded into the far hinge that showed it open).
+const EAGER_FOLD_COST: f64 = 0.02;
 /// Grid points over a full turn when a revolute value is searched (15
 /// degree steps; the joint refinement after pruning does the rest).
 const REVALUE_TURN_STEPS: usize = 24;
@@ -466,16 +477,28 @@ fn candidates(model: &Model, j: usize, max_axis_deg: f64) -> Vec<FoldTarget> {
     out
 }
 
+/// Which folds [`shortlist`] tries, and whether it searches values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Revalue {
+    /// Every fold, as it is.
+    Never,
+    /// Every fold; one into a screw that is not a duplicate searches that
+    /// screw's values where the folded screw moved ([`revalue_after_fold`]).
+    Searched,
+    /// Only the folds that never search values: into the base and into
+    /// duplicates.
+    PlainOnly,
+}
+
 /// Screw `j`'s cheapest folds, at most [`SHORTLIST`] of them, each with
-/// its loss on every [`COARSE_VIEW_STRIDE`]-th view and the folded model.
-/// With `search`, a fold into a screw that is not a duplicate searches that
-/// screw's values where `j` moved ([`revalue_after_fold`]); with
-/// `into_screws_only`, folds into the base are left out.
+/// its loss on every [`COARSE_VIEW_STRIDE`]-th view and the folded model,
+/// tried and searched as `revalue` says; with `into_screws_only`, folds
+/// into the base are left out.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn shortlist(
     model: &Model,
     j: usize,
-    search: bool,
+    revalue: Revalue,
     into_screws_only: bool,
     views: &FoldViews<'_>,
     raster: &RasterConfig,
@@ -488,13 +511,20 @@ pub(crate) fn shortlist(
         if into_screws_only && matches!(target, FoldTarget::Base { .. }) {
             continue;
         }
+        let plain = match target {
+            FoldTarget::Base { .. } => true,
+            FoldTarget::Screw { screw, .. } => is_duplicate(model, j, screw, cfg.max_axis_deg),
+        };
+        if revalue == Revalue::PlainOnly && !plain {
+            continue;
+        }
         let mut trial = model.clone();
         if !trial.fold_screw(j, target) {
             continue;
         }
         if let FoldTarget::Screw { screw, config } = target
-            && search
-            && !is_duplicate(model, j, screw, cfg.max_axis_deg)
+            && revalue == Revalue::Searched
+            && !plain
         {
             let t = if screw > j { screw - 1 } else { screw };
             revalue_after_fold(
@@ -525,11 +555,15 @@ pub(crate) fn shortlist(
     Ok(shortlist)
 }
 
-/// Whether a fold into all screws but `j` may search values: with many
-/// screws left the cheap folds (duplicates, static screws) go first, and
-/// values are searched once few remain.
-pub(crate) fn searches_values(model: &Model) -> bool {
-    model.screws.len() <= REVALUE_MAX_SCREWS
+/// Whether folds may search values: with many screws left the cheap folds
+/// (duplicates, static screws) go first, and values are searched once few
+/// remain.
+pub(crate) fn revalue_for(model: &Model) -> Revalue {
+    if model.screws.len() <= REVALUE_MAX_SCREWS {
+        Revalue::Searched
+    } else {
+        Revalue::Never
+    }
 }
 
 /// What [`fold_redundant`] did and measured.
@@ -547,6 +581,46 @@ pub struct FoldSearch {
     /// (`refit_steps`), after the search.
     #[serde(default)]
     pub refit_seconds: f64,
+    /// Passes over every screw's folds that searched values, where most of
+    /// the search's time goes.
+    #[serde(default)]
+    pub searched_passes: u64,
+}
+
+/// The cheapest fold over all screws (its loss on every view, the screw,
+/// the target and the folded model) and each screw's cheapest relative
+/// cost, with values searched or not.
+type Cheapest = (Option<(f64, usize, FoldTarget, Model)>, Vec<f64>);
+
+fn cheapest_folds(
+    model: &Model,
+    revalue: Revalue,
+    before: f64,
+    views: &FoldViews<'_>,
+    raster: &RasterConfig,
+    ropts: &ReplicateOptions,
+    cfg: &FoldConfig,
+) -> Result<Cheapest, RenderError> {
+    let mut best: Option<(f64, usize, FoldTarget, Model)> = None;
+    let mut costs = vec![f64::INFINITY; model.screws.len()];
+    for (j, cost) in costs.iter_mut().enumerate() {
+        if model.screws.items[j].fixed_confidence {
+            continue;
+        }
+        let shortlist = shortlist(model, j, revalue, false, views, raster, ropts, cfg)?;
+        // A fold dearer than this screw's cheapest so far changes
+        // neither its cost nor the best fold.
+        let mut cheapest = f64::INFINITY;
+        for (_, target, trial) in shortlist {
+            let loss = views.loss_of(&trial, None, 1, cheapest, raster, ropts, cfg.lambda_dssim)?;
+            cheapest = cheapest.min(loss);
+            *cost = cost.min(loss / before.max(1e-12) - 1.0);
+            if best.as_ref().is_none_or(|b| loss < b.0) {
+                best = Some((loss, j, target, trial));
+            }
+        }
+    }
+    Ok((best, costs))
 }
 
 /// Folds screws the images do not need, cheapest first, until every fold
@@ -567,26 +641,24 @@ pub fn fold_redundant(
     let lambda = cfg.lambda_dssim;
     loop {
         let before = views.loss(model, raster, ropts, lambda)?;
-        let mut best: Option<(f64, usize, FoldTarget, Model)> = None;
-        let mut costs = vec![f64::INFINITY; model.screws.len()];
-        let search = searches_values(model);
-        for (j, cost) in costs.iter_mut().enumerate() {
-            if model.screws.items[j].fixed_confidence {
-                continue;
-            }
-            let shortlist = shortlist(model, j, search, false, views, raster, ropts, cfg)?;
-            // A fold dearer than this screw's cheapest so far changes
-            // neither its cost nor the best fold.
-            let mut cheapest = f64::INFINITY;
-            for (_, target, trial) in shortlist {
-                let loss = views.loss_of(&trial, None, 1, cheapest, raster, ropts, lambda)?;
-                cheapest = cheapest.min(loss);
-                *cost = cost.min(loss / before.max(1e-12) - 1.0);
-                if best.as_ref().is_none_or(|b| loss < b.0) {
-                    best = Some((loss, j, target, trial));
-                }
+        let revalue = revalue_for(model);
+        let mut plain = None;
+        if revalue == Revalue::Searched {
+            let (b, c) =
+                cheapest_folds(model, Revalue::PlainOnly, before, views, raster, ropts, cfg)?;
+            if b.as_ref()
+                .is_some_and(|b| b.0 <= before * (1.0 + EAGER_FOLD_COST))
+            {
+                plain = Some((b, c));
             }
         }
+        let (best, costs) = match plain {
+            Some(found) => found,
+            None => {
+                out.searched_passes += u64::from(revalue == Revalue::Searched);
+                cheapest_folds(model, revalue, before, views, raster, ropts, cfg)?
+            }
+        };
         match best {
             Some((loss, j, target, trial)) if loss <= before * (1.0 + cfg.tolerance) => {
                 out.applied.push(FoldDecision {

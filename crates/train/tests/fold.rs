@@ -164,6 +164,80 @@ fn a_door_shown_by_another_screw_is_folded_back_with_its_value() {
     assert!(loss(&broken) < before, "{} vs {before}", loss(&broken));
 }
 
+/// `m` with one more screw, a slide that never moves, carrying a small
+/// plate beside the base: a screw the images do not need.
+fn with_static_screw(m: &Model) -> Model {
+    let old = &m.gaussians;
+    let n = old.n_parts + 1;
+    let mut g = PartGaussians::empty(old.sh_coeffs, n);
+    let stride = old.sh_coeffs * 3;
+    for i in 0..old.len() {
+        let mut logits = old.part_logits[i * old.n_parts..(i + 1) * old.n_parts].to_vec();
+        logits.push(-30.0);
+        g.push(
+            old.means[i],
+            old.quats[i],
+            old.log_scales[i],
+            old.opacity_logits[i],
+            &old.sh[i * stride..(i + 1) * stride],
+            &logits,
+        );
+    }
+    plate(
+        &mut g,
+        (-0.2, -0.12),
+        0.0,
+        (0.12, 0.16),
+        [0.1, 0.7, 0.3],
+        PLATE,
+        n - 1,
+    );
+    let mut screws = m.screws.clone();
+    screws
+        .items
+        .push(ScrewPrimitive::new(Screw::prismatic(DVec3::X), 0.9));
+    let mut angles = JointAngles::for_screws(m.n_configs(), &screws);
+    for k in 0..m.n_configs() {
+        for j in 0..m.screws.len() {
+            angles.set_angle(k, j, m.angles.angle(k, j));
+        }
+    }
+    Model {
+        gaussians: g,
+        screws,
+        angles,
+        sh_degree: m.sh_degree,
+    }
+}
+
+#[test]
+fn a_screw_that_carries_nothing_is_folded_before_values_are_searched() {
+    let ds = dataset(&with_static_screw(&scene(false)));
+    let views = FoldViews::new(&ds, 6);
+    let cfg = FoldConfig::default();
+    let mut broken = with_static_screw(&scene(true));
+    broken.angles.set_angle(2, 0, -1.2);
+    let search = fold_redundant(&mut broken, &views, &raster(), &ropts(), &cfg).unwrap();
+    assert_eq!(search.applied.len(), 2, "{search:?}");
+    // The static slide goes first, into the base, at no cost and with no
+    // value searched; then the extra hinge into the door with the door's
+    // value searched; the last pass finds the door needed.
+    let first = &search.applied[0];
+    assert_eq!(first.screw, 2, "{search:?}");
+    assert!(matches!(
+        first.target,
+        screwsplat_model::FoldTarget::Base { .. }
+    ));
+    assert!(first.loss_after <= first.loss_before * 1.001, "{search:?}");
+    assert_eq!(search.searched_passes, 2, "{search:?}");
+    assert_eq!(broken.screws.len(), 1);
+    let v2 = broken.angles.angle(2, 0);
+    assert!(
+        (v2 - DOOR_VALUES[2]).abs() < 8f64.to_radians(),
+        "value {v2}"
+    );
+}
+
 /// The default split gain of `fit`.
 const MIN_GAIN: f64 = 0.05;
 
