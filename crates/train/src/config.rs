@@ -147,10 +147,11 @@ pub struct TrainConfig {
     /// random Gaussians and screws; the one whose training loss over the
     /// last eighth of those steps is lowest goes on to the end. Whether a
     /// far motion (a lid opening 180 degrees) is found depends on the
-    /// start. 1 is the official single start.
+    /// start: one start found the shared laptop sample's lid on two seeds
+    /// of five, three on every seed tried. 1 is the official single start.
     #[arg(
         long,
-        default_value_t = 1,
+        default_value_t = DEFAULT_STARTS,
         value_parser = clap::value_parser!(u64).range(1..=MAX_STARTS as u64),
         help_heading = "Screws"
     )]
@@ -230,7 +231,7 @@ impl Default for TrainConfig {
             min_range_prismatic: 0.03,
             fold_tolerance: 0.15,
             fold_views: 12,
-            starts: 1,
+            starts: DEFAULT_STARTS,
             select_at: 15_000,
             motion_lr_scale: None,
             angle_lr_scale: None,
@@ -260,6 +261,9 @@ fn one_start() -> u64 {
 fn paper_select_at() -> u64 {
     15_000
 }
+
+/// Independent starts of a fit unless told otherwise.
+pub const DEFAULT_STARTS: u64 = 3;
 
 /// Most independent starts of one fit.
 pub const MAX_STARTS: usize = 16;
