@@ -255,8 +255,8 @@ const REVALUE_MAX_SCREWS: usize = 6;
 /// Once values are searched, a fold into the base or into a duplicate
 /// (which never searches values) that raises the loss by less than this
 /// (relative) is applied before any value search. Screws that carry
-/// nothing visible or duplicate another cost about nothing (-1.5 % to
-/// +1.6 % on the built-in fridge-wide, whose seven screws past the paper's
+/// nothing visible or duplicate another cost about nothing (-0.4 % to
+/// +1.2 % on the built-in fridge-wide, whose seven screws past the paper's
 /// pruning fold into one), while searching values for every other fold of
 /// every screw took 98.7 s of one pass with six screws left there, and the
 /// search repeats after every fold. Other folds wait for the search: one
