@@ -421,7 +421,7 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
             .iter()
             .map(|v| v.as_f64().map_or("-".into(), |x| format!("{x:.4}")))
             .collect();
-        let w = (at / screwsplat_train::config::SELECT_WINDOW_DIVISOR).max(1);
+        let w = screwsplat_train::config::select_window(at).count();
         println!(
             "{} starts compared at step {at} (mean training loss of its last {w} steps: {}): \
              start {} went on",

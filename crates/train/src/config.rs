@@ -365,12 +365,18 @@ pub struct Schedule {
 /// over 48 views of five configurations, all after the last opacity reset.
 pub const SELECT_WINDOW_DIVISOR: u64 = 8;
 
+/// The steps whose training objective decides between starts compared at
+/// step `select_at`: the last `select_at / SELECT_WINDOW_DIVISOR` of them
+/// (at least one).
+pub fn select_window(select_at: u64) -> std::ops::RangeInclusive<u64> {
+    let w = (select_at / SELECT_WINDOW_DIVISOR).max(1);
+    select_at.saturating_sub(w) + 1..=select_at
+}
+
 impl Schedule {
-    /// Steps `(select_at - window, select_at]` whose training objective
-    /// decides between the starts.
+    /// [`select_window`] of this schedule's comparison step.
     pub fn select_window(&self) -> std::ops::RangeInclusive<u64> {
-        let w = (self.select_at / SELECT_WINDOW_DIVISOR).max(1);
-        self.select_at.saturating_sub(w) + 1..=self.select_at
+        select_window(self.select_at)
     }
 }
 

@@ -125,14 +125,23 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
     // report would lose which start the fit continued.
     let starts = serde_json::from_value(extra["starts"].clone())
         .map_err(|e| io_err(&p.checkpoint, format!("its record of the starts: {e}")))?;
+    // Likewise a damaged window sum: read as zero, it would win the
+    // comparison. A checkpoint without one (an older version's) holds none
+    // of the window's steps, which the comparison refuses.
+    let window = match extra.get("select_window") {
+        None | Some(serde_json::Value::Null) => (0.0, 0),
+        Some(v) => serde_json::from_value(v.clone()).map_err(|e| {
+            io_err(
+                &p.checkpoint,
+                format!("its training loss over the comparison window: {e}"),
+            )
+        })?,
+    };
     let meta = CheckpointMeta {
         start: extra["start"].as_u64().unwrap_or(0),
         starts,
         select_loss: extra["select_loss"].as_f64(),
-        window: (
-            extra["select_window"][0].as_f64().unwrap_or(0.0),
-            extra["select_window"][1].as_u64().unwrap_or(0),
-        ),
+        window,
     };
     if meta.start >= t.config.starts.max(1) {
         return Err(io_err(
@@ -315,7 +324,7 @@ fn run_starts<'a>(
                     let rep = report(&t, opts, seconds, phase_time, None, f64::NAN, None);
                     return Ok(StartsOutcome::Stopped(Box::new(rep)));
                 }
-                let expected = window.end() - window.start() + 1;
+                let expected = window.clone().count() as u64;
                 if meta.window.1 != expected {
                     return Err(io_err(
                         &p.checkpoint,

@@ -258,3 +258,34 @@ fn a_fit_stopped_among_its_starts_resumes_to_the_same_model() {
     let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
     assert!(err.contains("--resume"), "{err}");
 }
+
+#[test]
+fn a_damaged_comparison_record_in_a_start_checkpoint_is_refused() {
+    let ds = tiny("drawer", 2);
+    for (key, bad) in [
+        ("select_window", serde_json::json!(["much", 2])),
+        ("starts", serde_json::json!({"chosen": "one"})),
+    ] {
+        let d = tempfile::tempdir().unwrap();
+        fit(&ds, &starts_opts(d.path(), false, Some(29)), &mut |_| {}).unwrap();
+        let ckpt = d.path().join("starts/0/checkpoint.ssm");
+        let (model, mut extra) = screwsplat_model::load_model(&ckpt).unwrap();
+        extra[key] = bad;
+        screwsplat_model::save_model(&ckpt, &model, &extra).unwrap();
+        let before = std::fs::read(&ckpt).unwrap();
+        let err = fit(&ds, &starts_opts(d.path(), true, None), &mut |_| {})
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(err.contains("checkpoint.ssm"), "{key}: {err}");
+        assert!(
+            err.contains(if key == "starts" {
+                "record of the starts"
+            } else {
+                "comparison window"
+            }),
+            "{key}: {err}"
+        );
+        assert_eq!(std::fs::read(&ckpt).unwrap(), before, "{key}: kept intact");
+    }
+}
