@@ -217,7 +217,7 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
         .collect();
     let seconds = started.elapsed().as_secs_f64();
     for (i, (j, v)) in report.joints.iter().zip(&values).enumerate() {
-        if j.kind == "revolute" {
+        if j.kind == screwsplat_math::JointKind::Revolute {
             println!(
                 "joint {i} ({}): {:.4} rad ({:.2} deg)",
                 j.kind,
@@ -238,7 +238,7 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     if let Some(out) = &a.out {
         let json = serde_json::json!({
             "angles": values,
-            "types": report.joints.iter().map(|j| j.kind.clone()).collect::<Vec<_>>(),
+            "types": report.joints.iter().map(|j| j.kind).collect::<Vec<_>>(),
             "loss": best.0,
             "bo_loss": bo.best_value,
             "bo_angles": report.joints.iter().map(|j| bo_values[j.screw]).collect::<Vec<_>>(),

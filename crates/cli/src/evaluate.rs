@@ -4,13 +4,13 @@ use crate::run_files::{load_model_at, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_data::{Dataset, Variant, read_dataset};
 use screwsplat_eval::{
-    MeshOptions, Metrics, MetricsOptions, Pose, Selection, evaluate, read_report,
-    recognition_header, recognition_row, render_view, structure_correct, table_header, table_row,
-    write_metrics,
+    Metrics, MetricsOptions, evaluate, recognition_header, recognition_row, structure_correct,
+    table_header, table_row, write_metrics,
 };
 use screwsplat_math::glam::DVec3;
 use screwsplat_math::{Camera, paper_rig};
 use screwsplat_model::Model;
+use screwsplat_run::{MeshOptions, Pose, RunPaths, Selection, read_report, render_view};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `render`.
@@ -57,7 +57,7 @@ pub struct RenderArgs {
 
 /// Joint values for every screw from values given per report joint.
 fn screw_values(model: &Model, run: &Path, per_joint: &[f64]) -> Result<Vec<f64>> {
-    let facts = read_report(&run.join("report.json"))?;
+    let facts = read_report(&RunPaths::new(run).report)?;
     if per_joint.len() != facts.joints.len() {
         bail!(
             "--angles has {} value(s) but the model has {} recovered joint(s)",
@@ -119,7 +119,7 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         (None, None) => Pose::Config(0),
     };
     if let Some(gif) = &a.gif {
-        let facts = read_report(&a.run.join("report.json"))?;
+        let facts = read_report(&RunPaths::new(&a.run).report)?;
         let sweep = match (a.sweep, a.all) {
             (Some(j), _) => screwsplat_export::Sweep::Joint(j),
             (None, true) => screwsplat_export::Sweep::All,
@@ -183,7 +183,7 @@ pub fn eval_run(run: &Path, gt: &Path, out: &Path, opts: &MetricsOptions) -> Res
 /// [`eval_run`] against a dataset already in memory.
 fn eval_run_on(run: &Path, ds: &Dataset, out: &Path, opts: &MetricsOptions) -> Result<Metrics> {
     let model = load_model_at(run)?;
-    let facts = read_report(&run.join("report.json"))?;
+    let facts = read_report(&RunPaths::new(run).report)?;
     let m = evaluate(&model, &facts.joints, ds, Some(&facts), opts)?;
     write_metrics(out, &m)?;
     let name = run
@@ -209,7 +209,10 @@ fn metrics_options(no_geometry: bool, no_appearance: bool, w: u32, h: u32) -> Me
 
 /// Runs `eval`.
 pub fn eval(a: &EvalArgs) -> Result<()> {
-    let out = a.out.clone().unwrap_or_else(|| a.run.join("metrics.json"));
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| RunPaths::new(&a.run).metrics);
     let opts = metrics_options(a.no_geometry, a.no_appearance, a.mesh_width, a.mesh_height);
     let m = eval_run(&a.run, &a.gt, &out, &opts)?;
     let name = a
@@ -632,8 +635,9 @@ fn bench_one(
         .apply(ds, front_azimuth(&list[job.item]))
         .with_context(|| format!("variant {}", job.variant))?;
     let run = a.out.join("runs").join(job.run_name(list));
-    if !run.join("report.json").is_file() || !run.join("model.ssm").is_file() {
-        let resume = run.join("checkpoint.ssm").is_file() && run.join("config.json").is_file();
+    let paths = RunPaths::new(&run);
+    if !paths.report.is_file() || !paths.model.is_file() {
+        let resume = paths.checkpoint.is_file() && paths.config.is_file();
         eprintln!("{tag}: fitting{}", if resume { " (resuming)" } else { "" });
         let config = screwsplat_train::TrainConfig {
             seed: job.seed,
@@ -661,5 +665,5 @@ fn bench_one(
         );
     }
     eprintln!("{tag}: evaluating");
-    eval_run_on(&run, &variant, &run.join("metrics.json"), opts)
+    eval_run_on(&run, &variant, &paths.metrics, opts)
 }

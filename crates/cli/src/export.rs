@@ -3,11 +3,11 @@
 use crate::run_files::load_model_at;
 use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
-use screwsplat_eval::{MeshOptions, Selection, read_report};
 use screwsplat_export::{
     SummaryOptions, UrdfOptions, part_meshes, write_model_ply, write_part_plys, write_summary,
     write_urdf,
 };
+use screwsplat_run::{MeshOptions, RunPaths, Selection, read_report};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `export`.
@@ -43,7 +43,7 @@ pub struct ExportArgs {
 /// Runs `export`.
 pub fn export(a: &ExportArgs) -> Result<()> {
     let model = load_model_at(&a.run)?;
-    let facts = read_report(&a.run.join("report.json"))?;
+    let facts = read_report(&RunPaths::new(&a.run).report)?;
     if let Some(dir) = &a.urdf {
         let meshes = part_meshes(
             &model,
@@ -95,7 +95,7 @@ pub fn export(a: &ExportArgs) -> Result<()> {
     };
     if let Some(dir) = &a.meshes {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let meshes = screwsplat_eval::mesh_parts(
+        let meshes = screwsplat_run::mesh_parts(
             &model,
             &values,
             &MeshOptions {
@@ -169,7 +169,7 @@ pub fn write_run_summary(
     out: &Path,
 ) -> Result<()> {
     let model = load_model_at(run)?;
-    let facts = read_report(&run.join("report.json"))?;
+    let facts = read_report(&RunPaths::new(run).report)?;
     let title = format!(
         "{}: {} joint(s)",
         run.file_name()
@@ -196,7 +196,7 @@ pub fn summary(a: &SummaryArgs) -> Result<()> {
     let ds_path = match &a.dataset {
         Some(p) => Some(p.clone()),
         None => {
-            let text = std::fs::read_to_string(a.run.join("report.json")).ok();
+            let text = std::fs::read_to_string(RunPaths::new(&a.run).report).ok();
             text.and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
                 .and_then(|v| v["dataset"].as_str().map(PathBuf::from))
                 .filter(|p| p.is_dir())
@@ -206,7 +206,10 @@ pub fn summary(a: &SummaryArgs) -> Result<()> {
         Some(p) => Some(read_dataset(p)?),
         None => None,
     };
-    let out = a.out.clone().unwrap_or_else(|| a.run.join("summary.png"));
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| RunPaths::new(&a.run).summary);
     write_run_summary(&a.run, ds.as_ref(), &out)?;
     println!("wrote {}", out.display());
     Ok(())

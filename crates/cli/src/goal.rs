@@ -214,7 +214,7 @@ pub fn goal(a: &GoalArgs) -> Result<()> {
         "current_text": a.current_text,
         "loss_kind": format!("{:?}", a.loss).to_lowercase(),
         "angles": res.values,
-        "types": report.joints.iter().map(|j| j.kind.clone()).collect::<Vec<_>>(),
+        "types": report.joints.iter().map(|j| j.kind).collect::<Vec<_>>(),
         "loss": res.loss,
         "evaluations": res.evaluations,
         "camera": a.camera,

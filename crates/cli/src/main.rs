@@ -4,11 +4,13 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use screwsplat_data::{Dataset, read_dataset, summary, write_dataset};
+use screwsplat_math::JointKind;
+use screwsplat_run::{RunPaths, RunReport};
 use screwsplat_scene::builtin;
 use screwsplat_synth::{
     ConfigMode, ObjectSource, SynthOptions, contact_sheet, load_object, synthesize,
 };
-use screwsplat_train::{FitOptions, RunReport, TrainConfig};
+use screwsplat_train::{FitOptions, TrainConfig};
 use std::path::{Path, PathBuf};
 
 mod estimate;
@@ -342,8 +344,8 @@ fn demo(out: &Path, iterations: Option<u64>, quiet: bool) -> Result<()> {
     print_joints(&rep, &ds);
     println!(
         "Report: {}; training curves: {}",
-        run.join("report.json").display(),
-        run.join("curves.png").display()
+        RunPaths::new(&run).report.display(),
+        RunPaths::new(&run).curves.display()
     );
     Ok(())
 }
@@ -475,7 +477,7 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
             .angles
             .iter()
             .map(|a| {
-                if j.kind == "revolute" {
+                if j.kind == JointKind::Revolute {
                     format!("{:.2} deg", a.to_degrees())
                 } else {
                     format!("{a:.4}")
@@ -489,7 +491,7 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
         .joints
         .iter()
         .map(|g| JointLine {
-            revolute: g.kind == screwsplat_data::JointType::Revolute,
+            revolute: g.kind == JointKind::Revolute,
             axis: g.axis,
             point: g.point,
         })
@@ -498,7 +500,7 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
         .joints
         .iter()
         .map(|j| JointLine {
-            revolute: j.kind == "revolute",
+            revolute: j.kind == JointKind::Revolute,
             axis: DVec3::from_array(j.axis),
             point: DVec3::from_array(j.origin),
         })
@@ -513,7 +515,7 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
             None => println!("  {} ({}): NOT RECOVERED", g.name, g.kind.as_str()),
             Some(r) => {
                 let j = &rep.joints[r];
-                let (ve_s, pos) = if g.kind == screwsplat_data::JointType::Revolute {
+                let (ve_s, pos) = if g.kind == screwsplat_math::JointKind::Revolute {
                     (
                         format!("{:.2} deg", c.value_error.to_degrees()),
                         m.position_error

@@ -4,7 +4,7 @@ use crate::run_files::{load_run, render_rgb, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_manip::{Panda, TrajectoryOptions, affordance, trajectory};
 use screwsplat_math::glam::{DMat3, DVec3};
-use screwsplat_math::{Rigid, ScrewKind, paper_rig};
+use screwsplat_math::{JointKind, Rigid, paper_rig};
 use screwsplat_viz::Canvas;
 use std::path::PathBuf;
 
@@ -63,7 +63,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         bail!(
             "joint {} does not exist: {} has {} recovered joint(s)",
             a.joint,
-            a.run.join("report.json").display(),
+            screwsplat_run::RunPaths::new(&a.run).report.display(),
             report.joints.len()
         );
     };
@@ -134,8 +134,8 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         })
         .collect();
     let colour = match screw.kind {
-        ScrewKind::Revolute => [220, 30, 30, 255],
-        ScrewKind::Prismatic => [30, 60, 220, 255],
+        JointKind::Revolute => [220, 30, 30, 255],
+        JointKind::Prismatic => [30, 60, 220, 255],
     };
     for pair in pts.windows(2) {
         if let (Some(p), Some(q)) = (pair[0], pair[1]) {

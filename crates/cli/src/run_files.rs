@@ -1,16 +1,15 @@
 //! What the commands that use a fitted run share: loading it, writing
 //! results, rendering it, and the joint-value search box.
 
-use anyhow::{Context, Result, bail};
-use screwsplat_eval::{Pose, Selection, render_view};
+use anyhow::{Context, Result};
 use screwsplat_math::Camera;
 use screwsplat_model::{Model, load_model};
-use screwsplat_train::{JointReport, RunReport};
+use screwsplat_run::{JointReport, Pose, RunPaths, RunReport, Selection, render_view};
 use std::path::Path;
 
 /// Loads `RUN/model.ssm`.
 pub fn load_model_at(run: &Path) -> Result<Model> {
-    let p = run.join("model.ssm");
+    let p = RunPaths::new(run).model;
     Ok(load_model(&p)
         .with_context(|| format!("cannot load the model {}", p.display()))?
         .0)
@@ -18,23 +17,7 @@ pub fn load_model_at(run: &Path) -> Result<Model> {
 
 /// Loads a run's model and report, checking that they belong together.
 pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
-    let model = load_model_at(run)?;
-    let rp = run.join("report.json");
-    let text =
-        std::fs::read_to_string(&rp).with_context(|| format!("cannot read {}", rp.display()))?;
-    let report: RunReport =
-        serde_json::from_str(&text).with_context(|| format!("{} is not a report", rp.display()))?;
-    for j in &report.joints {
-        if j.screw >= model.screws.len() {
-            bail!(
-                "{} names screw {} but the model has {}",
-                rp.display(),
-                j.screw,
-                model.screws.len()
-            );
-        }
-    }
-    Ok((model, report))
+    Ok(screwsplat_run::load_run(run)?)
 }
 
 /// Writes `bytes` to `path` atomically, creating its folder first.
@@ -42,7 +25,7 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    Ok(screwsplat_eval::write_atomic(path, bytes)?)
+    Ok(screwsplat_run::write_atomic(path, bytes)?)
 }
 
 /// RGB render `[y][x][c]` of `model` at screw values `values` from `cam`,

@@ -5,7 +5,7 @@
 use screwsplat_math::Screw;
 use screwsplat_math::glam::DVec3;
 use screwsplat_model::{JointAngles, Model, ScrewPrimitive, Screws, save_model};
-use screwsplat_train::RunReport;
+use screwsplat_run::RunReport;
 use std::path::Path;
 use std::process::Command;
 
@@ -56,7 +56,7 @@ fn write_run(dir: &Path) -> Screw {
     save_model(&dir.join("model.ssm"), &m, &serde_json::json!({})).unwrap();
     let report = RunReport {
         format: "screwsplat-report/1".into(),
-        joints: screwsplat_train::report::joints(&m, 0.1),
+        joints: screwsplat_run::joints(&m, 0.1),
         configurations: vec!["0".into(), "1".into()],
         iterations: 0,
         seconds: 0.0,

@@ -2,7 +2,7 @@
 
 use glam::DVec3;
 use image::{GrayImage, RgbaImage};
-use screwsplat_math::Camera;
+use screwsplat_math::{Camera, JointKind};
 use std::path::PathBuf;
 
 /// Where a dataset was read from.
@@ -55,35 +55,6 @@ pub struct Configuration {
     pub frames: Vec<Frame>,
 }
 
-/// Ground-truth joint type: only the two the method models.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum JointType {
-    /// Rotation about an axis (continuous joints are revolute here).
-    Revolute,
-    /// Translation along an axis.
-    Prismatic,
-}
-
-impl JointType {
-    /// Parses `revolute`/`continuous`/`rotate` and `prismatic`/`translate`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "revolute" | "continuous" | "rotate" => Some(Self::Revolute),
-            "prismatic" | "translate" => Some(Self::Prismatic),
-            _ => None,
-        }
-    }
-
-    /// Lower-case name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Revolute => "revolute",
-            Self::Prismatic => "prismatic",
-        }
-    }
-}
-
 /// A ground-truth joint, in world coordinates of the reference
 /// configuration (the axis of a joint that is itself carried by another
 /// moving part is given at the first configuration).
@@ -93,7 +64,7 @@ pub struct GtJoint {
     pub name: String,
     /// Type.
     #[serde(rename = "type")]
-    pub kind: JointType,
+    pub kind: JointKind,
     /// Unit axis direction.
     pub axis: DVec3,
     /// A point on the axis (for revolute joints, the point nearest the

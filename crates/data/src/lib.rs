@@ -28,6 +28,7 @@ pub use screwsplat::{WriteMeta, read_screwsplat, read_screwsplat_with_meta, writ
 pub use validate::validate;
 pub use variant::Variant;
 
+use screwsplat_math::JointKind;
 use std::fmt::Write as _;
 use std::path::Path;
 use validate::{Origins, validate_with};
@@ -142,8 +143,8 @@ pub fn summary(ds: &Dataset) -> String {
         .map(|g| g.joints.as_slice())
         .unwrap_or(&[]);
     let value = |j: usize, v: f64| match joints.get(j).map(|j| j.kind) {
-        Some(JointType::Revolute) => format!("{:.2}°", v.to_degrees()),
-        Some(JointType::Prismatic) => format!("{v:.4} m"),
+        Some(JointKind::Revolute) => format!("{:.2}°", v.to_degrees()),
+        Some(JointKind::Prismatic) => format!("{v:.4} m"),
         None => format!("{v:.4}"),
     };
     let values = |vs: &[f64]| {

@@ -25,11 +25,10 @@ use crate::nerfstudio::stem;
 use crate::npy::read_npy;
 use crate::screwsplat::value_range;
 use crate::validate::{Origins, validate_with};
-use crate::{
-    Configuration, Dataset, Format, Frame, GroundTruth, GtJoint, JointType, SurfaceSamples,
-};
+use crate::{Configuration, Dataset, Format, Frame, GroundTruth, GtJoint, SurfaceSamples};
 use glam::DVec3;
 use rayon::prelude::*;
+use screwsplat_math::JointKind;
 use screwsplat_math::{Camera, Intrinsics, Rigid};
 use serde::Deserialize;
 use std::path::Path;
@@ -520,7 +519,7 @@ fn parse_joints(
     for (slot, (i, e)) in entries.into_iter().enumerate() {
         let name = e.name.clone().unwrap_or_else(|| format!("joint_{i}"));
         let bad = |m: String| DataError::invalid(gt_path, format!("joints[{i}] ({name:?}): {m}"));
-        let kind = JointType::parse(&e.kind).ok_or_else(|| {
+        let kind = JointKind::parse(&e.kind).ok_or_else(|| {
             bad(format!(
                 "unknown joint type {:?} (expected revolute, continuous, prismatic or fixed)",
                 e.kind

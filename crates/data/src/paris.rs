@@ -16,9 +16,10 @@ use crate::error::{DataError, read_json};
 use crate::images::{self, natural_cmp};
 use crate::screwsplat::value_range;
 use crate::validate::{Origins, validate_with};
-use crate::{Configuration, Dataset, Format, Frame, GroundTruth, GtJoint, JointType};
+use crate::{Configuration, Dataset, Format, Frame, GroundTruth, GtJoint};
 use glam::DVec3;
 use rayon::prelude::*;
+use screwsplat_math::JointKind;
 use screwsplat_math::{Camera, Intrinsics};
 use serde::Deserialize;
 use std::collections::HashMap;
@@ -103,21 +104,21 @@ fn read_trans(path: &Path) -> Result<GtJoint, DataError> {
     let t: TransFile = read_json(path, "expected the PARIS ground truth trans.json")?;
     let info = t.trans_info;
     let bad = |m: String| DataError::invalid(path, format!("trans_info: {m}"));
-    let kind = JointType::parse(&info.kind).ok_or_else(|| {
+    let kind = JointKind::parse(&info.kind).ok_or_else(|| {
         bad(format!(
             "unknown joint type {:?} (expected rotate or translate)",
             info.kind
         ))
     })?;
     let values = match kind {
-        JointType::Revolute => {
+        JointKind::Revolute => {
             let lr = info
                 .rotate
                 .ok_or_else(|| bad("type rotate but no rotate.l/.r".into()))?;
             // PARIS stores rotations in degrees.
             [lr.l.to_radians(), lr.r.to_radians()]
         }
-        JointType::Prismatic => {
+        JointKind::Prismatic => {
             let lr = info
                 .translate
                 .ok_or_else(|| bad("type translate but no translate.l/.r".into()))?;

@@ -13,8 +13,9 @@
 use crate::error::{DataError, read_json};
 use crate::nerfstudio::{check_component, read_transforms, write_json, write_transforms};
 use crate::validate::{Origins, validate_with};
-use crate::{Configuration, Dataset, Format, GroundTruth, GtJoint, JointType, SurfaceSamples};
+use crate::{Configuration, Dataset, Format, GroundTruth, GtJoint, SurfaceSamples};
 use glam::DVec3;
+use screwsplat_math::JointKind;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashMap, HashSet};
 use std::path::{Component, Path, PathBuf};
@@ -131,7 +132,7 @@ pub fn read_screwsplat_with_meta(dir: &Path) -> Result<(Dataset, WriteMeta), Dat
 
     let mut joints = Vec::new();
     for (j, e) in file.joints.iter().enumerate() {
-        let kind = JointType::parse(&e.kind).ok_or_else(|| {
+        let kind = JointKind::parse(&e.kind).ok_or_else(|| {
             bad(format!(
                 "joints[{j}] ({:?}): unknown joint type {:?} (expected revolute or prismatic)",
                 e.name, e.kind

@@ -5,6 +5,7 @@ mod common;
 
 use common::shared_datasets;
 use screwsplat_data::*;
+use screwsplat_math::JointKind;
 use std::path::Path;
 
 fn official(root: &Path) -> Dataset {
@@ -36,7 +37,7 @@ fn reads_the_official_sample() {
     let gt = ds.ground_truth.as_ref().expect("ground truth");
     assert_eq!(gt.joints.len(), 1);
     let j = &gt.joints[0];
-    assert_eq!(j.kind, JointType::Revolute);
+    assert_eq!(j.kind, JointKind::Revolute);
     assert!(
         (j.axis - glam::DVec3::Y).length() < 1e-9,
         "axis {:?}",
@@ -215,7 +216,7 @@ fn reads_the_paris_sample_with_the_official_cameras() {
     assert!(ds.eval.is_empty());
     let gt = ds.ground_truth.as_ref().unwrap();
     let j = &gt.joints[0];
-    assert_eq!(j.kind, JointType::Revolute);
+    assert_eq!(j.kind, JointKind::Revolute);
     assert!((j.values[0] - (-89.7f64).to_radians()).abs() < 1e-9);
     assert!((j.values[1] - (-1.1f64).to_radians()).abs() < 1e-9);
     assert_eq!(ds.configurations[0].values, Some(vec![j.values[0]]));

@@ -2,50 +2,12 @@
 
 use std::path::PathBuf;
 
-/// Why a render, a mesh or a metric could not be computed.
+/// Why a metric could not be computed.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    /// The model's tensors do not belong together or hold bad values.
-    #[error("invalid model: {0}")]
-    Model(String),
-    /// The number of joint values does not match the model's screws.
-    #[error("{got} joint values were given, but the model has {expected} screws")]
-    ValueCount {
-        /// Screws of the model.
-        expected: usize,
-        /// Values given.
-        got: usize,
-    },
-    /// A joint value is NaN or infinite.
-    #[error("joint value {index} is not finite ({value})")]
-    NonFiniteValue {
-        /// Index of the screw.
-        index: usize,
-        /// The value given.
-        value: f64,
-    },
-    /// A training configuration index beyond the model's.
-    #[error("configuration {index} does not exist: the model has {count} configurations")]
-    ConfigIndex {
-        /// Index asked for.
-        index: usize,
-        /// Configurations of the model.
-        count: usize,
-    },
-    /// A part index beyond the model's.
-    #[error("part {part} does not exist: the model has {count} parts (base and one per screw)")]
-    PartIndex {
-        /// Part asked for.
-        part: usize,
-        /// Parts of the model.
-        count: usize,
-    },
-    /// Nothing to mesh: no Gaussian of the selection is visible.
-    #[error("{what} has no visible Gaussian to mesh")]
-    NothingToMesh {
-        /// The selection, in words.
-        what: String,
-    },
+    /// The run could not be read, posed, rendered or meshed.
+    #[error(transparent)]
+    Run(#[from] screwsplat_run::RunError),
     /// The dataset has no ground truth to compare with.
     #[error("the dataset has no ground truth (joints and surface samples) to evaluate against")]
     NoGroundTruth,
@@ -91,12 +53,6 @@ pub enum EvalError {
     /// An option is out of range.
     #[error("invalid option: {0}")]
     Options(String),
-    /// The rasterizer refused its input.
-    #[error("render failed: {0}")]
-    Render(#[from] screwsplat_render::RenderError),
-    /// Fusion, meshing, sampling or a Chamfer distance failed.
-    #[error("geometry failed: {0}")]
-    Geometry(#[from] screwsplat_geometry::GeometryError),
     /// Reading or writing a file failed.
     #[error("{}: {action}: {source}", path.display())]
     Io {
@@ -120,7 +76,19 @@ pub enum EvalError {
 
 impl From<screwsplat_model::ModelError> for EvalError {
     fn from(e: screwsplat_model::ModelError) -> Self {
-        Self::Model(e.to_string())
+        Self::Run(e.into())
+    }
+}
+
+impl From<screwsplat_render::RenderError> for EvalError {
+    fn from(e: screwsplat_render::RenderError) -> Self {
+        Self::Run(e.into())
+    }
+}
+
+impl From<screwsplat_geometry::GeometryError> for EvalError {
+    fn from(e: screwsplat_geometry::GeometryError) -> Self {
+        Self::Run(e.into())
     }
 }
 

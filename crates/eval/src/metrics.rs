@@ -75,17 +75,18 @@
 //! leaves that number out (`null`) with a line in [`Metrics::notes`].
 
 use crate::error::{EvalError, Result};
-use crate::files::write_atomic;
-use crate::mesh::{MeshOptions, mesh_model};
 use crate::motion::{JointLine, compare_joints};
-use crate::pose::{Selection, check_model, config_values, midpoint_values, posed_gaussians};
-use crate::report::{RecoveredJoint, RunFacts};
-use crate::view::{WHITE, render_gaussians};
 use glam::DVec3;
-use screwsplat_data::{Configuration, Dataset, GroundTruth, GtJoint, JointType};
+use screwsplat_data::{Configuration, Dataset, GroundTruth, GtJoint};
 use screwsplat_geometry::{chamfer, sample_surface};
-use screwsplat_math::ScrewKind;
+use screwsplat_math::JointKind;
 use screwsplat_model::Model;
+use screwsplat_run::pose::check_model;
+use screwsplat_run::view::WHITE;
+use screwsplat_run::{
+    JointReport, MeshOptions, RunReport, Selection, config_values, mesh_model, midpoint_values,
+    posed_gaussians, render_gaussians, write_atomic,
+};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -144,13 +145,13 @@ pub struct JointMetrics {
     pub name: String,
     /// Its type.
     #[serde(rename = "type")]
-    pub kind: JointType,
+    pub kind: JointKind,
     /// Index of the matched recovered joint; `None` is a failure.
     pub recovered: Option<usize>,
     /// The matched joint's screw in the model (it moves part `screw + 1`).
     pub screw: Option<usize>,
     /// The matched joint's type.
-    pub recovered_type: Option<JointType>,
+    pub recovered_type: Option<JointKind>,
     /// Whether the matched joint has the right type.
     pub type_correct: bool,
     /// Axis angle error in degrees.
@@ -308,9 +309,9 @@ fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
-fn line(kind: JointType, axis: DVec3, point: DVec3) -> JointLine {
+fn line(kind: JointKind, axis: DVec3, point: DVec3) -> JointLine {
     JointLine {
-        revolute: kind == JointType::Revolute,
+        revolute: kind == JointKind::Revolute,
         axis,
         point,
     }
@@ -318,7 +319,7 @@ fn line(kind: JointType, axis: DVec3, point: DVec3) -> JointLine {
 
 /// Motion metrics of `recovered` against the ground-truth joints `truth`
 /// (see the module documentation).
-pub fn motion_metrics(truth: &[GtJoint], recovered: &[RecoveredJoint]) -> MotionMetrics {
+pub fn motion_metrics(truth: &[GtJoint], recovered: &[JointReport]) -> MotionMetrics {
     let t_lines: Vec<JointLine> = truth
         .iter()
         .map(|g| line(g.kind, g.axis, g.point))
@@ -341,7 +342,7 @@ pub fn motion_metrics(truth: &[GtJoint], recovered: &[RecoveredJoint]) -> Motion
             let g = &truth[c.matched.truth];
             let r = c.matched.recovered.map(|i| &recovered[i]);
             let value_error = r.and_then(|_| finite(c.value_error));
-            let revolute = g.kind == JointType::Revolute;
+            let revolute = g.kind == JointKind::Revolute;
             JointMetrics {
                 truth: c.matched.truth,
                 name: g.name.clone(),
@@ -469,7 +470,7 @@ pub fn neighbours(ds: &Dataset, eval: &Configuration) -> Result<(usize, usize)> 
 /// the ground truth.
 fn check_inputs<'a>(
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     ds: &'a Dataset,
 ) -> Result<&'a GroundTruth> {
     check_model(model)?;
@@ -510,10 +511,7 @@ fn check_inputs<'a>(
                 model.screws.len()
             )));
         }
-        let kind = match model.screws.items[r.screw].kind {
-            ScrewKind::Revolute => JointType::Revolute,
-            ScrewKind::Prismatic => JointType::Prismatic,
-        };
+        let kind = model.screws.items[r.screw].kind;
         if kind != r.kind {
             return Err(EvalError::Joints(format!(
                 "recovered joint {i} is {} but screw {} of the model is {}",
@@ -539,9 +537,9 @@ fn check_inputs<'a>(
 /// ground truth of `ds`; `facts` adds the fit's time and memory.
 pub fn evaluate(
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     ds: &Dataset,
-    facts: Option<&RunFacts>,
+    facts: Option<&RunReport>,
     opts: &MetricsOptions,
 ) -> Result<Metrics> {
     let gt = check_inputs(model, joints, ds)?;
@@ -576,9 +574,10 @@ pub fn evaluate(
         appearance,
         fit: facts
             .map(|f| FitFacts {
-                seconds: f.seconds,
-                peak_memory_mib: f.peak_memory_mib,
-                iterations: f.iterations,
+                // 0 is what a report that does not say reads as.
+                seconds: Some(f.seconds).filter(|v| *v > 0.0),
+                peak_memory_mib: Some(f.peak_memory_mib).filter(|v| *v > 0.0),
+                iterations: Some(f.iterations).filter(|v| *v > 0),
             })
             .unwrap_or_default(),
         notes,
@@ -768,7 +767,7 @@ pub fn write_metrics(path: &Path, m: &Metrics) -> Result<()> {
         message: format!("cannot encode metrics: {e}"),
     })?;
     bytes.push(b'\n');
-    write_atomic(path, &bytes)
+    Ok(write_atomic(path, &bytes)?)
 }
 
 /// Reads a `metrics.json` written by [`write_metrics`].
@@ -1049,21 +1048,24 @@ mod tests {
             eval_values: Vec::new(),
             limits: [0.0, 1.0],
         };
-        let rec = |kind, axis: [f64; 3], origin: [f64; 3]| RecoveredJoint {
+        let rec = |kind, axis: [f64; 3], origin: [f64; 3]| JointReport {
             kind,
             axis,
             origin,
             angles: vec![0.5, -0.5],
+            limits: [-0.5, 0.5],
             confidence: 0.9,
             screw: 0,
+            gaussians: 0,
+            fold_cost: None,
             weak: false,
         };
-        let truth = [gt(JointType::Revolute, DVec3::Z)];
+        let truth = [gt(JointKind::Revolute, DVec3::Z)];
         let m = motion_metrics(
             &truth,
             &[
-                rec(JointType::Revolute, [0.0, 0.0, -1.0], [0.003, 0.004, 0.0]),
-                rec(JointType::Prismatic, [1.0, 0.0, 0.0], [0.0; 3]),
+                rec(JointKind::Revolute, [0.0, 0.0, -1.0], [0.003, 0.004, 0.0]),
+                rec(JointKind::Prismatic, [1.0, 0.0, 0.0], [0.0; 3]),
             ],
         );
         assert_eq!(

@@ -5,17 +5,19 @@
 //! motion errors must vanish and its Chamfer distances be small.
 
 use glam::DVec3;
-use screwsplat_data::{Dataset, JointType};
+use screwsplat_data::Dataset;
 use screwsplat_eval::metrics::{PSNR_CAP_DB, target_over_white};
-use screwsplat_eval::view::{BACKGROUND_LABEL, MASK_ALPHA, PALETTE, WHITE, part_colour};
 use screwsplat_eval::{
-    EvalError, MeshOptions, MetricsOptions, Pose, Selection, evaluate, joints_from_model,
-    mesh_model, mesh_parts, read_depth_f32, read_metrics, render_view, table_header, table_row,
-    write_metrics,
+    EvalError, MetricsOptions, evaluate, read_metrics, table_header, table_row, write_metrics,
 };
-use screwsplat_math::{Screw, ScrewKind, paper_rig};
+use screwsplat_math::{JointKind, Screw, paper_rig};
 use screwsplat_model::{
     JointAngles, Model, PartGaussians, ScrewPrimitive, Screws, nearest_neighbour_log_scales,
+};
+use screwsplat_run::view::{BACKGROUND_LABEL, MASK_ALPHA, PALETTE, WHITE, part_colour};
+use screwsplat_run::{
+    MeshOptions, Pose, RunError, Selection, joints as joints_from_model, mesh_model, mesh_parts,
+    read_depth_f32, render_view,
 };
 use screwsplat_synth::{ObjectSource, SynthOptions, load_object, synthesize};
 use std::sync::OnceLock;
@@ -46,7 +48,7 @@ fn dataset() -> &'static Dataset {
 fn hand_model(ds: &Dataset, n_configs: usize) -> Model {
     let gt = ds.ground_truth.as_ref().unwrap();
     let joint = &gt.joints[0];
-    assert_eq!(joint.kind, JointType::Prismatic);
+    assert_eq!(joint.kind, JointKind::Prismatic);
     let first = &ds.configurations[0].name;
     let points = |part: &str| -> Vec<[f32; 3]> {
         gt.samples
@@ -81,7 +83,7 @@ fn hand_model(ds: &Dataset, n_configs: usize) -> Model {
     let screws = Screws {
         items: vec![ScrewPrimitive::new(Screw::prismatic(joint.axis), 0.99)],
     };
-    let mut angles = JointAngles::new(n_configs, &[ScrewKind::Prismatic]);
+    let mut angles = JointAngles::new(n_configs, &[JointKind::Prismatic]);
     for k in 0..n_configs {
         let v = joint.values[k.min(joint.values.len() - 1)] - joint.values[0];
         angles.set_angle(k, 0, v);
@@ -300,7 +302,7 @@ fn bad_models_and_values_are_errors() {
     );
     assert!(matches!(
         e,
-        Err(EvalError::ValueCount {
+        Err(RunError::ValueCount {
             expected: 1,
             got: 2
         })
@@ -312,14 +314,14 @@ fn bad_models_and_values_are_errors() {
         &cam,
         WHITE,
     );
-    assert!(matches!(e, Err(EvalError::NonFiniteValue { index: 0, .. })));
+    assert!(matches!(e, Err(RunError::NonFiniteValue { index: 0, .. })));
     let e = render_view(&model, Pose::Config(2), Selection::Whole, &cam, WHITE);
     assert!(matches!(
         e,
-        Err(EvalError::ConfigIndex { index: 2, count: 2 })
+        Err(RunError::ConfigIndex { index: 2, count: 2 })
     ));
     let e = render_view(&model, Pose::Config(0), Selection::Part(2), &cam, WHITE);
-    assert!(matches!(e, Err(EvalError::PartIndex { part: 2, count: 2 })));
+    assert!(matches!(e, Err(RunError::PartIndex { part: 2, count: 2 })));
     let mut broken = model.clone();
     broken.gaussians.means.pop();
     let e = render_view(&broken, Pose::Config(0), Selection::Whole, &cam, WHITE).unwrap_err();
@@ -348,7 +350,7 @@ fn bad_models_and_values_are_errors() {
         Selection::Part(1),
         &MeshOptions::default(),
     );
-    assert!(matches!(e, Err(EvalError::NothingToMesh { .. })), "{e:?}");
+    assert!(matches!(e, Err(RunError::NothingToMesh { .. })), "{e:?}");
 }
 
 #[test]
@@ -370,10 +372,10 @@ fn meshes_come_per_part_and_whole() {
         whole.mesh.triangles.len()
     );
     let cams = paper_rig(160, 120);
-    let g = screwsplat_eval::posed_gaussians(&model, &open, Selection::Whole).unwrap();
+    let g = screwsplat_run::posed_gaussians(&model, &open, Selection::Whole).unwrap();
     let t = Instant::now();
     for c in &cams {
-        screwsplat_eval::render_gaussians(&g, c, WHITE).unwrap();
+        screwsplat_run::render_gaussians(&g, c, WHITE).unwrap();
     }
     eprintln!(
         "of which 48 renders at 160x120: {:.2} s",

@@ -13,10 +13,10 @@
 use crate::error::{ExportError, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbaImage};
-use screwsplat_eval::view::WHITE;
-use screwsplat_eval::{Pose, RecoveredJoint, Selection, render_view, write_atomic};
 use screwsplat_math::{Camera, paper_rig};
 use screwsplat_model::Model;
+use screwsplat_run::view::WHITE;
+use screwsplat_run::{JointReport, Pose, Selection, render_view, write_atomic};
 use std::path::Path;
 
 /// Camera `index` (0..48) of the paper's rig at `width` x `height`.
@@ -113,7 +113,7 @@ impl AnimOptions {
 }
 
 /// The smallest and largest recovered value of a joint.
-pub(crate) fn joint_limits(index: usize, j: &RecoveredJoint) -> Result<(f64, f64)> {
+pub(crate) fn joint_limits(index: usize, j: &JointReport) -> Result<(f64, f64)> {
     let bad = |message: String| ExportError::Joint {
         index,
         screw: j.screw,
@@ -135,7 +135,7 @@ pub(crate) fn joint_limits(index: usize, j: &RecoveredJoint) -> Result<(f64, f64
 /// frame order; see the module documentation.
 pub fn sweep_values(
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     sweep: Sweep,
     opts: &AnimOptions,
 ) -> Result<Vec<Vec<f64>>> {
@@ -184,7 +184,7 @@ impl FixedPose {
             FixedPose::Config(k) => Pose::Config(*k).values(model)?,
             FixedPose::Values(v) => v.clone(),
         };
-        screwsplat_eval::pose::check_values(model, &v)?;
+        screwsplat_run::pose::check_values(model, &v)?;
         Ok(v)
     }
 }
@@ -193,7 +193,7 @@ impl FixedPose {
 /// [`sweep_values`].
 pub fn sweep_frames(
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     sweep: Sweep,
     opts: &AnimOptions,
 ) -> Result<Vec<RgbaImage>> {
@@ -255,7 +255,7 @@ pub fn encode_gif(frames: &[RgbaImage], delay_ms: u32) -> Result<Vec<u8>> {
 pub fn write_gif(
     path: &Path,
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     sweep: Sweep,
     opts: &AnimOptions,
 ) -> Result<usize> {
@@ -270,12 +270,11 @@ mod tests {
     use crate::testutil::{test_camera, test_model};
     use image::AnimationDecoder;
     use image::codecs::gif::GifDecoder;
-    use screwsplat_eval::joints_from_model;
 
     #[test]
     fn a_sweep_has_its_frames_and_moves() {
         let model = test_model();
-        let joints = joints_from_model(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, 0.1);
         let opts = AnimOptions {
             frames: 6,
             ..AnimOptions::new(test_camera())
@@ -316,7 +315,7 @@ mod tests {
     #[test]
     fn bad_requests_are_errors() {
         let model = test_model();
-        let joints = joints_from_model(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, 0.1);
         let opts = AnimOptions::new(test_camera());
         let e = sweep_values(&model, &joints, Sweep::Joint(5), &opts)
             .unwrap_err()

@@ -46,7 +46,7 @@ pub enum ExportError {
     Options(String),
     /// Posing, rendering, meshing or an atomic write failed.
     #[error(transparent)]
-    Eval(#[from] screwsplat_eval::EvalError),
+    Run(#[from] screwsplat_run::RunError),
     /// An image or animation could not be encoded.
     #[error("cannot encode {what}: {message}")]
     Encode {
@@ -65,7 +65,7 @@ impl From<screwsplat_model::ModelError> for ExportError {
 
 impl From<screwsplat_geometry::GeometryError> for ExportError {
     fn from(e: screwsplat_geometry::GeometryError) -> Self {
-        Self::Eval(screwsplat_eval::EvalError::Geometry(e))
+        Self::Run(screwsplat_run::RunError::Geometry(e))
     }
 }
 

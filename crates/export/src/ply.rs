@@ -39,9 +39,9 @@
 //! are errors naming the vertex.
 
 use crate::error::{ExportError, Result};
-use screwsplat_eval::{Selection, posed_gaussians, write_atomic};
 use screwsplat_model::{Model, PartGaussians, nearest_neighbour_log_scales};
 use screwsplat_render::{Gaussians, sh_coeffs_for_degree};
+use screwsplat_run::{Selection, posed_gaussians, write_atomic};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -1078,8 +1078,8 @@ fn solve(a: &mut [f64], b: &mut [f64], m: usize) {
 mod tests {
     use super::*;
     use crate::testutil::{max_diff, test_camera, test_model};
-    use screwsplat_eval::render_gaussians;
-    use screwsplat_eval::view::WHITE;
+    use screwsplat_run::render_gaussians;
+    use screwsplat_run::view::WHITE;
 
     fn eval_sh(sh: &[f32], coeffs: usize, c: usize, d: [f64; 3]) -> f64 {
         let b = basis(d);

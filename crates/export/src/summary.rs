@@ -27,12 +27,13 @@ use crate::error::{ExportError, Result};
 use glam::DVec3;
 use image::RgbaImage;
 use image::imageops::FilterType;
-use screwsplat_data::{Dataset, JointType};
-use screwsplat_eval::view::WHITE;
-use screwsplat_eval::view::part_colour;
-use screwsplat_eval::{Pose, RecoveredJoint, Selection, render_view, write_atomic};
+use screwsplat_data::Dataset;
+use screwsplat_math::JointKind;
 use screwsplat_math::{Camera, paper_rig};
 use screwsplat_model::Model;
+use screwsplat_run::view::WHITE;
+use screwsplat_run::view::part_colour;
+use screwsplat_run::{JointReport, Pose, Selection, render_view, write_atomic};
 use screwsplat_viz::plot::{Series, line_plot, palette};
 use screwsplat_viz::{Canvas, GLYPH_H, GLYPH_W, text_width};
 use std::path::Path;
@@ -176,7 +177,7 @@ fn axis_half_length(model: &Model) -> f64 {
 
 /// Draws every joint's axis over `canvas` (a render from `camera`), with
 /// its number at the positive end.
-fn draw_axes(canvas: &mut Canvas, camera: &Camera, joints: &[RecoveredJoint], half: f64) {
+fn draw_axes(canvas: &mut Canvas, camera: &Camera, joints: &[JointReport], half: f64) {
     for (i, j) in joints.iter().enumerate() {
         let (a, o) = (DVec3::from_array(j.axis), DVec3::from_array(j.origin));
         if !(a.is_finite() && o.is_finite()) || a.length() < 1e-12 {
@@ -184,8 +185,8 @@ fn draw_axes(canvas: &mut Canvas, camera: &Camera, joints: &[RecoveredJoint], ha
         }
         let a = a.normalize();
         let c = match j.kind {
-            JointType::Revolute => REVOLUTE_COLOUR,
-            JointType::Prismatic => PRISMATIC_COLOUR,
+            JointKind::Revolute => REVOLUTE_COLOUR,
+            JointKind::Prismatic => PRISMATIC_COLOUR,
         };
         // Sampled so that a segment crossing behind the camera is drawn
         // only where it is in front.
@@ -215,7 +216,7 @@ fn vec3(v: [f64; 3], dp: usize) -> String {
 }
 
 /// The lines of the joint table.
-fn table(joints: &[RecoveredJoint]) -> Result<Vec<(String, [u8; 4])>> {
+fn table(joints: &[JointReport]) -> Result<Vec<(String, [u8; 4])>> {
     let ink = [30, 30, 30, 255];
     let mut out = vec![(
         format!("recovered joints: {}", joints.len()),
@@ -235,11 +236,11 @@ fn table(joints: &[RecoveredJoint]) -> Result<Vec<(String, [u8; 4])>> {
     for (i, j) in joints.iter().enumerate() {
         let (lo, hi) = joint_limits(i, j)?;
         let (limits, colour) = match j.kind {
-            JointType::Revolute => (
+            JointKind::Revolute => (
                 format!("{:.1} .. {:.1} deg", lo.to_degrees(), hi.to_degrees()),
                 REVOLUTE_COLOUR,
             ),
-            JointType::Prismatic => (format!("{lo:.4} .. {hi:.4}"), PRISMATIC_COLOUR),
+            JointKind::Prismatic => (format!("{lo:.4} .. {hi:.4}"), PRISMATIC_COLOUR),
         };
         out.push((
             format!(
@@ -263,7 +264,8 @@ fn curves(run_dir: Option<&Path>) -> std::result::Result<RgbaImage, String> {
     let Some(dir) = run_dir else {
         return Err("training curves: no run folder given".into());
     };
-    let png = dir.join("curves.png");
+    let paths = screwsplat_run::RunPaths::new(dir);
+    let png = paths.curves;
     if png.is_file() {
         let img = image::open(&png)
             .map_err(|e| format!("training curves: curves.png cannot be read ({e})"))?
@@ -281,8 +283,7 @@ fn curves(run_dir: Option<&Path>) -> std::result::Result<RgbaImage, String> {
         }
         return Ok(img);
     }
-    let log = dir.join("train_log.jsonl");
-    let text = std::fs::read_to_string(&log)
+    let text = std::fs::read_to_string(&paths.log)
         .map_err(|_| "training curves: no curves.png or train_log.jsonl in the run folder")?;
     let (mut loss, mut psnr) = (Vec::new(), Vec::new());
     // Lines are read leniently (a killed run leaves half a line), and
@@ -338,7 +339,7 @@ fn to_rgba(img: image::RgbImage) -> RgbaImage {
 /// `run_dir` the training curves.
 pub fn summary_sheet(
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     dataset: Option<&Dataset>,
     run_dir: Option<&Path>,
     opts: &SummaryOptions,
@@ -488,7 +489,7 @@ pub fn summary_sheet(
 pub fn write_summary(
     path: &Path,
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     dataset: Option<&Dataset>,
     run_dir: Option<&Path>,
     opts: &SummaryOptions,
@@ -516,7 +517,6 @@ mod tests {
     use crate::testutil::{test_camera, test_model};
     use image::Rgba;
     use screwsplat_data::{Configuration, Format, Frame};
-    use screwsplat_eval::joints_from_model;
 
     fn count(img: &RgbaImage, colour: [u8; 4]) -> usize {
         img.pixels().filter(|p| p.0 == colour).count()
@@ -525,7 +525,7 @@ mod tests {
     #[test]
     fn the_sheet_has_its_size_and_content() {
         let model = test_model();
-        let joints = joints_from_model(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, 0.1);
         let dir = tempfile::tempdir().unwrap();
         let curves = RgbaImage::from_pixel(300, 120, Rgba([10, 200, 10, 255]));
         curves.save(dir.path().join("curves.png")).unwrap();

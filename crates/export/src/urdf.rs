@@ -35,14 +35,11 @@
 
 use crate::error::{ExportError, Result, create_dir};
 use glam::DVec3;
-use screwsplat_data::JointType;
-use screwsplat_eval::pose::ACTIVE_GAMMA;
-use screwsplat_eval::{
-    EvalError, MeshOptions, RecoveredJoint, Selection, mesh_model, write_atomic,
-};
 use screwsplat_geometry::Mesh;
-use screwsplat_math::ScrewKind;
+use screwsplat_math::JointKind;
 use screwsplat_model::Model;
+use screwsplat_run::pose::ACTIVE_GAMMA;
+use screwsplat_run::{JointReport, MeshOptions, RunError, Selection, mesh_model, write_atomic};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -61,7 +58,7 @@ pub struct PartMeshInput {
 /// training (confidence above [`ACTIVE_GAMMA`]). Parts with no visible
 /// Gaussian are left out.
 pub fn part_meshes(model: &Model, opts: &MeshOptions) -> Result<Vec<PartMeshInput>> {
-    screwsplat_eval::pose::check_model(model)?;
+    screwsplat_run::pose::check_model(model)?;
     let zero = vec![0.0; model.screws.len()];
     let mut out = Vec::new();
     for part in 0..model.gaussians.n_parts {
@@ -70,7 +67,7 @@ pub fn part_meshes(model: &Model, opts: &MeshOptions) -> Result<Vec<PartMeshInpu
         }
         match mesh_model(model, &zero, Selection::Part(part), opts) {
             Ok(m) => out.push(PartMeshInput { part, mesh: m.mesh }),
-            Err(EvalError::NothingToMesh { .. }) => {}
+            Err(RunError::NothingToMesh { .. }) => {}
             Err(e) => return Err(e.into()),
         }
     }
@@ -126,7 +123,7 @@ const AGREEMENT: f64 = 1e-6;
 struct Checked {
     index: usize,
     screw: usize,
-    kind: JointType,
+    kind: JointKind,
     axis: DVec3,
     origin: DVec3,
     lower: f64,
@@ -135,7 +132,7 @@ struct Checked {
     angles: Vec<f64>,
 }
 
-fn check_joints(model: &Model, joints: &[RecoveredJoint]) -> Result<Vec<Checked>> {
+fn check_joints(model: &Model, joints: &[JointReport]) -> Result<Vec<Checked>> {
     let ns = model.screws.len();
     let mut seen = vec![None; ns];
     let mut out = Vec::with_capacity(joints.len());
@@ -155,8 +152,8 @@ fn check_joints(model: &Model, joints: &[RecoveredJoint]) -> Result<Vec<Checked>
         let screw = model.screws.screw(j.screw);
         let kind_ok = matches!(
             (j.kind, screw.kind),
-            (JointType::Revolute, ScrewKind::Revolute)
-                | (JointType::Prismatic, ScrewKind::Prismatic)
+            (JointKind::Revolute, JointKind::Revolute)
+                | (JointKind::Prismatic, JointKind::Prismatic)
         );
         if !kind_ok {
             return Err(bad(format!(
@@ -184,7 +181,7 @@ fn check_joints(model: &Model, joints: &[RecoveredJoint]) -> Result<Vec<Checked>
                 screw.direction().to_array()
             )));
         }
-        if screw.kind == ScrewKind::Revolute {
+        if screw.kind == JointKind::Revolute {
             let off = (origin - screw.point_nearest(origin)).length();
             if off > AGREEMENT * (1.0 + origin.length()) {
                 return Err(bad(format!(
@@ -256,7 +253,7 @@ fn shifted(mesh: &Mesh, offset: DVec3) -> Mesh {
 
 /// Writes the URDF of the module documentation for `model` with the
 /// recovered `joints` (from `report.json` or
-/// [`screwsplat_eval::joints_from_model`]) into `dir` (created when
+/// [`screwsplat_run::joints`]) into `dir` (created when
 /// missing). `meshes` are the part meshes ([`part_meshes`], or any others
 /// in the model's frame at joint values 0); links whose part has none are
 /// written without geometry and noted.
@@ -267,11 +264,11 @@ fn shifted(mesh: &Mesh, offset: DVec3) -> Mesh {
 pub fn write_urdf(
     dir: &Path,
     model: &Model,
-    joints: &[RecoveredJoint],
+    joints: &[JointReport],
     meshes: &[PartMeshInput],
     opts: &UrdfOptions,
 ) -> Result<UrdfExport> {
-    screwsplat_eval::pose::check_model(model)?;
+    screwsplat_run::pose::check_model(model)?;
     let name = opts.name.trim();
     if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
         return Err(ExportError::Options(format!(
@@ -478,7 +475,6 @@ mod tests {
     use super::*;
     use crate::testutil::test_model;
     use glam::{DMat3, DQuat};
-    use screwsplat_eval::joints_from_model;
 
     /// A small tetrahedron around `c`.
     fn tetra(c: [f32; 3]) -> Mesh {
@@ -526,7 +522,7 @@ mod tests {
     #[test]
     fn the_urdf_parses_and_moves_parts_like_the_screws() {
         let model = test_model();
-        let joints = joints_from_model(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, 0.1);
         assert_eq!(joints.len(), 2);
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("export");
@@ -557,8 +553,8 @@ mod tests {
                 .find(|u| u.name == format!("joint_{}", j.screw))
                 .unwrap();
             let want_type = match j.kind {
-                JointType::Revolute => urdf_rs::JointType::Revolute,
-                JointType::Prismatic => urdf_rs::JointType::Prismatic,
+                JointKind::Revolute => urdf_rs::JointType::Revolute,
+                JointKind::Prismatic => urdf_rs::JointType::Prismatic,
             };
             assert_eq!(uj.joint_type, want_type);
             assert_eq!(uj.parent.link, "base_link");
@@ -633,7 +629,7 @@ mod tests {
             }
         }
         let dir = tempfile::tempdir().unwrap();
-        let joints = joints_from_model(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, 0.1);
         let r = write_urdf(
             dir.path(),
             &model,
@@ -665,7 +661,7 @@ mod tests {
     #[test]
     fn bad_paths_and_joints_are_clear_errors() {
         let model = test_model();
-        let joints = joints_from_model(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, 0.1);
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join("a_file");
         std::fs::write(&file, b"x").unwrap();

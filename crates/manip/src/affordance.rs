@@ -17,7 +17,7 @@
 //! result is deterministic.
 
 use glam::DVec3;
-use screwsplat_math::{Screw, ScrewKind};
+use screwsplat_math::{JointKind, Screw};
 use serde::{Deserialize, Serialize};
 
 /// Share of points, in percent, kept for a revolute part.
@@ -67,8 +67,8 @@ pub(crate) fn valid_screw(screw: &Screw) -> Result<Screw, String> {
         ));
     }
     let dir_len = match screw.kind {
-        ScrewKind::Revolute => screw.w.length(),
-        ScrewKind::Prismatic => screw.v.length(),
+        JointKind::Revolute => screw.w.length(),
+        JointKind::Prismatic => screw.v.length(),
     };
     if dir_len < 1e-9 {
         return Err(format!("{:?} screw has a zero direction", screw.kind));
@@ -97,7 +97,7 @@ pub fn affordance(
     let n = points.len();
     // Larger key = more preferred.
     let (keys, percent): (Vec<f64>, usize) = match s.kind {
-        ScrewKind::Revolute => {
+        JointKind::Revolute => {
             let w = s.w;
             let p0 = w.cross(s.v);
             let keys = points
@@ -109,7 +109,7 @@ pub fn affordance(
                 .collect();
             (keys, REVOLUTE_PERCENT)
         }
-        ScrewKind::Prismatic => {
+        JointKind::Prismatic => {
             if !robot_base.is_finite() {
                 return Err(AffordanceError::NonFiniteBase(robot_base.to_array()));
             }
@@ -198,7 +198,7 @@ mod tests {
             Err(AffordanceError::NonFiniteBase(_))
         ));
         let zero = Screw {
-            kind: ScrewKind::Revolute,
+            kind: JointKind::Revolute,
             w: DVec3::ZERO,
             v: DVec3::X,
         };

@@ -24,7 +24,7 @@
 use crate::affordance::{self, AffordanceError};
 use crate::panda::{IkError, IkOptions, Joints, Panda, READY};
 use glam::{DMat3, DVec3};
-use screwsplat_math::{Rigid, Screw, ScrewKind};
+use screwsplat_math::{JointKind, Rigid, Screw};
 use serde::{Deserialize, Serialize};
 
 /// Default approach offset for revolute screws (rad).
@@ -166,8 +166,8 @@ pub fn tip_path(
         ));
     }
     let offset = options.approach_offset.unwrap_or(match s.kind {
-        ScrewKind::Revolute => DEFAULT_REVOLUTE_APPROACH,
-        ScrewKind::Prismatic => DEFAULT_PRISMATIC_APPROACH,
+        JointKind::Revolute => DEFAULT_REVOLUTE_APPROACH,
+        JointKind::Prismatic => DEFAULT_PRISMATIC_APPROACH,
     });
     if !(offset.is_finite() && offset >= 0.0) {
         return bad(format!(

@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use screwsplat_manip::affordance;
 use screwsplat_manip::bo::{BoOptions, minimize};
 use screwsplat_manip::panda::{IkOptions, Panda, READY};
-use screwsplat_math::{Rigid, Screw, ScrewKind};
+use screwsplat_math::{JointKind, Rigid, Screw};
 
 fn any_f64() -> impl Strategy<Value = f64> {
     prop_oneof![
@@ -39,7 +39,7 @@ proptest! {
     ) {
         let pts: Vec<DVec3> = pts.into_iter().map(|(x, y, z)| DVec3::new(x, y, z)).collect();
         let screw = Screw {
-            kind: if prismatic { ScrewKind::Prismatic } else { ScrewKind::Revolute },
+            kind: if prismatic { JointKind::Prismatic } else { JointKind::Revolute },
             w: DVec3::new(w.0, w.1, w.2),
             v: DVec3::new(v.0, v.1, v.2),
         };

@@ -11,4 +11,4 @@ pub use camera::{Camera, Intrinsics};
 pub use glam;
 pub use rig::{RigSpec, paper_rig};
 pub use rigid::{Rigid, RigidError};
-pub use screw::{Screw, ScrewJacobian, ScrewKind};
+pub use screw::{JointKind, Screw, ScrewJacobian};

@@ -23,21 +23,50 @@ pub fn skew(a: DVec3) -> DMat3 {
     )
 }
 
-/// Kind of screw motion.
+/// Kind of a joint and of the screw that models it: the two the method
+/// recovers. Serialised as `"revolute"` and `"prismatic"` everywhere
+/// (model files, reports, ground truth).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum ScrewKind {
-    /// Rotation about an axis (pitch 0).
+pub enum JointKind {
+    /// Rotation about an axis (pitch 0); continuous joints are revolute.
     Revolute,
     /// Translation along a direction.
     Prismatic,
+}
+
+impl JointKind {
+    /// Parses `revolute`, `continuous` or `rotate`, and `prismatic` or
+    /// `translate` (the names datasets use).
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "revolute" | "continuous" | "rotate" => Some(Self::Revolute),
+            "prismatic" | "translate" => Some(Self::Prismatic),
+            _ => None,
+        }
+    }
+
+    /// Lower-case name, as serialised.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Revolute => "revolute",
+            Self::Prismatic => "prismatic",
+        }
+    }
+}
+
+impl std::fmt::Display for JointKind {
+    /// The lower-case name; width and alignment apply as to a string.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.as_str())
+    }
 }
 
 /// A screw axis `(w, v)` of a given kind.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Screw {
     /// Revolute or prismatic; prismatic screws ignore `w`.
-    pub kind: ScrewKind,
+    pub kind: JointKind,
     /// Angular part (unit for revolute).
     pub w: DVec3,
     /// Linear part (`-w x q` for revolute, unit direction for prismatic).
@@ -64,7 +93,7 @@ impl Screw {
     pub fn revolute(axis: DVec3, point: DVec3) -> Self {
         let w = axis.normalize();
         Self {
-            kind: ScrewKind::Revolute,
+            kind: JointKind::Revolute,
             w,
             v: -w.cross(point),
         }
@@ -73,7 +102,7 @@ impl Screw {
     /// A prismatic screw along `dir`.
     pub fn prismatic(dir: DVec3) -> Self {
         Self {
-            kind: ScrewKind::Prismatic,
+            kind: JointKind::Prismatic,
             w: DVec3::ZERO,
             v: dir.normalize(),
         }
@@ -85,7 +114,7 @@ impl Screw {
     /// so the result is always valid.
     pub fn normalized(&self) -> Self {
         match self.kind {
-            ScrewKind::Revolute => {
+            JointKind::Revolute => {
                 let w = self.w.try_normalize().unwrap_or(DVec3::Z);
                 Self {
                     kind: self.kind,
@@ -93,7 +122,7 @@ impl Screw {
                     v: self.v - w * w.dot(self.v),
                 }
             }
-            ScrewKind::Prismatic => Self {
+            JointKind::Prismatic => Self {
                 kind: self.kind,
                 w: DVec3::ZERO,
                 v: self.v.try_normalize().unwrap_or(DVec3::Z),
@@ -104,8 +133,8 @@ impl Screw {
     /// Unit direction of the axis.
     pub fn direction(&self) -> DVec3 {
         match self.kind {
-            ScrewKind::Revolute => self.w.normalize_or_zero(),
-            ScrewKind::Prismatic => self.v.normalize_or_zero(),
+            JointKind::Revolute => self.w.normalize_or_zero(),
+            JointKind::Prismatic => self.v.normalize_or_zero(),
         }
     }
 
@@ -113,20 +142,20 @@ impl Screw {
     /// (`w x v` is the point nearest the origin when `|w| = 1`.)
     pub fn point_nearest(&self, reference: DVec3) -> DVec3 {
         match self.kind {
-            ScrewKind::Revolute => {
+            JointKind::Revolute => {
                 let w = self.w.normalize_or_zero();
                 let p0 = w.cross(self.v);
                 p0 + w * (reference - p0).dot(w)
             }
-            ScrewKind::Prismatic => reference,
+            JointKind::Prismatic => reference,
         }
     }
 
     /// The motion `exp([S] theta)`.
     pub fn exp(&self, theta: f64) -> Rigid {
         match self.kind {
-            ScrewKind::Prismatic => Rigid::new(DMat3::IDENTITY, self.v * theta),
-            ScrewKind::Revolute => {
+            JointKind::Prismatic => Rigid::new(DMat3::IDENTITY, self.v * theta),
+            JointKind::Revolute => {
                 let k = skew(self.w);
                 let k2 = k * k;
                 let (s, c) = theta.sin_cos();
@@ -140,14 +169,14 @@ impl Screw {
     /// Derivatives of [`Self::exp`] with respect to `theta`, `w` and `v`.
     pub fn jacobian(&self, theta: f64) -> ScrewJacobian {
         match self.kind {
-            ScrewKind::Prismatic => ScrewJacobian {
+            JointKind::Prismatic => ScrewJacobian {
                 dr_dtheta: DMat3::ZERO,
                 dt_dtheta: self.v,
                 dr_dw: [DMat3::ZERO; 3],
                 dt_dw: [DVec3::ZERO; 3],
                 dt_dv: DMat3::IDENTITY * theta,
             },
-            ScrewKind::Revolute => {
+            JointKind::Revolute => {
                 let k = skew(self.w);
                 let k2 = k * k;
                 let (s, c) = theta.sin_cos();
@@ -180,7 +209,7 @@ mod tests {
 
     /// exp of the 4x4 twist matrix by its power series.
     fn exp_series(s: &Screw, theta: f64) -> Rigid {
-        let w = if s.kind == ScrewKind::Prismatic {
+        let w = if s.kind == JointKind::Prismatic {
             DVec3::ZERO
         } else {
             s.w
@@ -273,7 +302,7 @@ mod tests {
     #[test]
     fn normalization_enforces_constraints() {
         let s = Screw {
-            kind: ScrewKind::Revolute,
+            kind: JointKind::Revolute,
             w: DVec3::new(0.0, 2.0, 0.0),
             v: DVec3::new(0.3, 0.4, 0.5),
         }
@@ -281,7 +310,7 @@ mod tests {
         assert!((s.w.length() - 1.0).abs() < 1e-12);
         assert!(s.w.dot(s.v).abs() < 1e-12);
         let p = Screw {
-            kind: ScrewKind::Prismatic,
+            kind: JointKind::Prismatic,
             w: DVec3::ONE,
             v: DVec3::new(0.0, 0.0, 3.0),
         }

@@ -6,7 +6,7 @@ use crate::params::{JointAngles, PartGaussians, ScrewPrimitive, Screws, sigmoid}
 use glam::{DQuat, DVec3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use screwsplat_math::ScrewKind;
+use screwsplat_math::JointKind;
 use serde::{Deserialize, Serialize};
 
 /// Applies a rigid motion to Gaussian `i` (centre and orientation).
@@ -185,8 +185,8 @@ impl Model {
         for (j, f) in fate.iter_mut().enumerate() {
             let s = &self.screws.items[j];
             let min_range = match s.kind {
-                ScrewKind::Revolute => min_range_revolute,
-                ScrewKind::Prismatic => min_range_prismatic,
+                JointKind::Revolute => min_range_revolute,
+                JointKind::Prismatic => min_range_prismatic,
             };
             if !s.fixed_confidence && s.gamma() <= min_gamma {
                 *f = 1;
@@ -256,7 +256,7 @@ impl Model {
                 &logits,
             );
         }
-        let kinds: Vec<ScrewKind> = report
+        let kinds: Vec<JointKind> = report
             .kept
             .iter()
             .map(|&j| self.screws.items[j].kind)
@@ -425,7 +425,7 @@ impl Model {
             .collect();
         self.gaussians.n_parts = np - 1;
         let kept: Vec<usize> = (0..ns).filter(|&s| s != j).collect();
-        let kinds: Vec<ScrewKind> = kept.iter().map(|&s| self.screws.items[s].kind).collect();
+        let kinds: Vec<JointKind> = kept.iter().map(|&s| self.screws.items[s].kind).collect();
         let mut angles = JointAngles::with_map(k, &kinds, self.angles.map());
         for c in 0..k {
             for (nj, &oj) in kept.iter().enumerate() {
@@ -538,10 +538,10 @@ mod tests {
         assert!(!m.retype_screw(0, slide, &[0.0, f64::NAN, 0.0]));
         assert_eq!(m, before, "a refused retype changes nothing");
         assert!(m.retype_screw(0, slide, &[0.0, 0.05, -0.05]));
-        assert_eq!(m.screws.items[0].kind, ScrewKind::Prismatic);
+        assert_eq!(m.screws.items[0].kind, JointKind::Prismatic);
         assert_eq!(
             m.angles.kinds(),
-            &[ScrewKind::Prismatic, ScrewKind::Prismatic]
+            &[JointKind::Prismatic, JointKind::Prismatic]
         );
         assert_eq!(
             m.screws.items[0].gamma_logit,
@@ -752,7 +752,7 @@ mod tests {
         let other = render(&m, 2);
         assert!(m.fold_screw(0, FoldTarget::Base { config: 1 }));
         assert_eq!(m.screws.len(), 1);
-        assert_eq!(m.screws.items[0].kind, ScrewKind::Prismatic);
+        assert_eq!(m.screws.items[0].kind, JointKind::Prismatic);
         let d = max_diff(&before, &render(&m, 1));
         assert!(d < 2e-3, "render changed by {d}");
         // The folded part no longer moves, so another configuration differs.

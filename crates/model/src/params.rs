@@ -5,7 +5,7 @@ use crate::error::ModelError;
 use crate::knn::nearest_neighbour_log_scales;
 use glam::DVec3;
 use rand::Rng;
-use screwsplat_math::{Screw, ScrewKind};
+use screwsplat_math::{JointKind, Screw};
 use serde::{Deserialize, Serialize};
 
 /// The logistic function.
@@ -19,10 +19,10 @@ fn sigmoid_f32(x: f32) -> f32 {
 
 /// Half-range of the official bounded joint value: `h = 1.57` (radians)
 /// for revolute and `h = 0.3` (scene units) for prismatic joints.
-fn half_range(kind: ScrewKind) -> f64 {
+fn half_range(kind: JointKind) -> f64 {
     match kind {
-        ScrewKind::Revolute => 1.57,
-        ScrewKind::Prismatic => 0.3,
+        JointKind::Revolute => 1.57,
+        JointKind::Prismatic => 0.3,
     }
 }
 
@@ -50,7 +50,7 @@ impl AngleMap {
     }
 
     /// The joint value of raw parameter `raw` for a joint of `kind`.
-    pub fn value(self, kind: ScrewKind, raw: f32) -> f64 {
+    pub fn value(self, kind: JointKind, raw: f32) -> f64 {
         let h = half_range(kind);
         match self {
             Self::Linear => 0.5 * h * raw as f64,
@@ -59,7 +59,7 @@ impl AngleMap {
     }
 
     /// `d value / d raw`.
-    pub fn derivative(self, kind: ScrewKind, raw: f32) -> f64 {
+    pub fn derivative(self, kind: JointKind, raw: f32) -> f64 {
         let h = half_range(kind);
         match self {
             Self::Linear => 0.5 * h,
@@ -72,7 +72,7 @@ impl AngleMap {
 
     /// The raw parameter giving `value`; values outside the open range of
     /// [`AngleMap::Sigmoid`] are clamped just inside it.
-    pub fn raw(self, kind: ScrewKind, value: f64) -> f32 {
+    pub fn raw(self, kind: JointKind, value: f64) -> f32 {
         let h = half_range(kind);
         match self {
             Self::Linear => (2.0 * value / h) as f32,
@@ -85,7 +85,7 @@ impl AngleMap {
     }
 
     /// The interval joint values of `kind` live in.
-    pub fn bounds(self, kind: ScrewKind) -> (f64, f64) {
+    pub fn bounds(self, kind: JointKind) -> (f64, f64) {
         match self {
             Self::Linear => (f64::NEG_INFINITY, f64::INFINITY),
             Self::Sigmoid => {
@@ -394,7 +394,7 @@ pub(crate) fn softmax_into(logits: &[f32], out: &mut [f32]) {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ScrewPrimitive {
     /// Revolute or prismatic.
-    pub kind: ScrewKind,
+    pub kind: JointKind,
     /// Raw axis direction `x`, not normalised (the axis is `x / |x|`); never
     /// zero.
     pub dir: [f64; 3],
@@ -415,8 +415,8 @@ impl ScrewPrimitive {
     pub fn new(screw: Screw, gamma: f32) -> Self {
         let g = gamma.clamp(1e-6, 1.0 - 1e-6);
         let point = match screw.kind {
-            ScrewKind::Revolute => screw.point_nearest(DVec3::ZERO),
-            ScrewKind::Prismatic => DVec3::ZERO,
+            JointKind::Revolute => screw.point_nearest(DVec3::ZERO),
+            JointKind::Prismatic => DVec3::ZERO,
         };
         Self {
             kind: screw.kind,
@@ -450,12 +450,12 @@ impl ScrewPrimitive {
             .try_normalize()
             .unwrap_or(DVec3::Z);
         match self.kind {
-            ScrewKind::Revolute => Screw {
+            JointKind::Revolute => Screw {
                 kind: self.kind,
                 w: d,
                 v: -d.cross(DVec3::from_array(self.point)),
             },
-            ScrewKind::Prismatic => Screw {
+            JointKind::Prismatic => Screw {
                 kind: self.kind,
                 w: DVec3::ZERO,
                 v: d,
@@ -480,12 +480,12 @@ impl ScrewPrimitive {
         // survives the normalisation.
         let tangent = |g: DVec3| (g - u * u.dot(g)) / len;
         match self.kind {
-            ScrewKind::Revolute => {
+            JointKind::Revolute => {
                 let q = DVec3::from_array(self.point);
                 let d_x = tangent(d_w + d_v.cross(q));
                 (d_x.to_array(), u.cross(d_v).to_array())
             }
-            ScrewKind::Prismatic => (tangent(d_v).to_array(), [0.0; 3]),
+            JointKind::Prismatic => (tangent(d_v).to_array(), [0.0; 3]),
         }
     }
 
@@ -530,9 +530,9 @@ impl Screws {
             let x = draw();
             let q = draw();
             let (kind, dir, point) = if j < n_revolute {
-                (ScrewKind::Revolute, x, q)
+                (JointKind::Revolute, x, q)
             } else {
-                (ScrewKind::Prismatic, q, [0.0; 3])
+                (JointKind::Prismatic, q, [0.0; 3])
             };
             let g = 0.9f32;
             items.push(ScrewPrimitive {
@@ -557,7 +557,7 @@ impl Screws {
     }
 
     /// Kind of every screw, in order.
-    pub fn kinds(&self) -> Vec<ScrewKind> {
+    pub fn kinds(&self) -> Vec<JointKind> {
         self.items.iter().map(|s| s.kind).collect()
     }
 
@@ -604,7 +604,7 @@ impl Screws {
 pub struct JointAngles {
     /// Raw values, `[config][screw]`.
     pub raw: Vec<f32>,
-    kinds: Vec<ScrewKind>,
+    kinds: Vec<JointKind>,
     n_configs: usize,
     #[serde(default = "AngleMap::official")]
     map: AngleMap,
@@ -613,12 +613,12 @@ pub struct JointAngles {
 impl JointAngles {
     /// All angles 0 (raw 0) for `n_configs` configurations of screws of the
     /// given kinds, with the default (linear) map.
-    pub fn new(n_configs: usize, kinds: &[ScrewKind]) -> Self {
+    pub fn new(n_configs: usize, kinds: &[JointKind]) -> Self {
         Self::with_map(n_configs, kinds, AngleMap::default())
     }
 
     /// All angles 0 with the given map.
-    pub fn with_map(n_configs: usize, kinds: &[ScrewKind], map: AngleMap) -> Self {
+    pub fn with_map(n_configs: usize, kinds: &[JointKind], map: AngleMap) -> Self {
         Self {
             raw: vec![0.0; n_configs * kinds.len()],
             kinds: kinds.to_vec(),
@@ -661,7 +661,7 @@ impl JointAngles {
     }
 
     /// Kind of every screw, in order.
-    pub fn kinds(&self) -> &[ScrewKind] {
+    pub fn kinds(&self) -> &[JointKind] {
         &self.kinds
     }
 
@@ -728,7 +728,7 @@ mod tests {
 
     #[test]
     fn angles_start_at_zero_and_invert() {
-        let kinds = [ScrewKind::Revolute, ScrewKind::Prismatic];
+        let kinds = [JointKind::Revolute, JointKind::Prismatic];
         for map in [AngleMap::Linear, AngleMap::Sigmoid] {
             let mut a = JointAngles::with_map(3, &kinds, map);
             for k in 0..3 {
@@ -753,7 +753,7 @@ mod tests {
             }
         }
         // Both maps have the official slope at 0: h / 2.
-        for (kind, h) in [(ScrewKind::Revolute, 1.57), (ScrewKind::Prismatic, 0.3)] {
+        for (kind, h) in [(JointKind::Revolute, 1.57), (JointKind::Prismatic, 0.3)] {
             for map in [AngleMap::Linear, AngleMap::Sigmoid] {
                 assert!((map.derivative(kind, 0.0) - 0.5 * h).abs() < 1e-12);
             }
@@ -762,12 +762,12 @@ mod tests {
 
     #[test]
     fn only_the_official_map_is_bounded() {
-        let kinds = [ScrewKind::Revolute, ScrewKind::Prismatic];
+        let kinds = [JointKind::Revolute, JointKind::Prismatic];
         let mut a = JointAngles::with_map(1, &kinds, AngleMap::Sigmoid);
         a.set_angle(0, 0, 5.0);
         assert!(a.angle(0, 0) < 1.57 && a.angle(0, 0) > 1.569);
         assert!(a.raw(0, 0).is_finite());
-        assert_eq!(AngleMap::Sigmoid.bounds(ScrewKind::Prismatic), (-0.3, 0.3));
+        assert_eq!(AngleMap::Sigmoid.bounds(JointKind::Prismatic), (-0.3, 0.3));
         // A lid opened 177 degrees and a 0.45-unit slide are representable,
         // and keep their full gradient.
         let mut b = JointAngles::new(1, &kinds);
@@ -793,7 +793,7 @@ mod tests {
 
     #[test]
     fn files_without_a_map_read_as_the_official_one() {
-        let a = JointAngles::new(2, &[ScrewKind::Revolute]);
+        let a = JointAngles::new(2, &[JointKind::Revolute]);
         let mut v = serde_json::to_value(&a).unwrap();
         assert_eq!(v["map"], "linear");
         v.as_object_mut().unwrap().remove("map");
@@ -812,7 +812,7 @@ mod tests {
             assert!(p.dir.iter().chain(&p.point).all(|x| x.abs() <= 0.5));
             let x = DVec3::from_array(p.dir);
             if j < 8 {
-                assert_eq!(p.kind, ScrewKind::Revolute);
+                assert_eq!(p.kind, JointKind::Revolute);
                 assert!((sc.w.length() - 1.0).abs() < 1e-12);
                 assert!(sc.w.dot(sc.v).abs() < 1e-12);
                 assert!(sc.w.abs_diff_eq(x / x.length(), 1e-15));
@@ -821,7 +821,7 @@ mod tests {
                 let q = sc.point_nearest(DVec3::from_array(p.point));
                 assert!(q.abs_diff_eq(DVec3::from_array(p.point), 1e-12));
             } else {
-                assert_eq!(p.kind, ScrewKind::Prismatic);
+                assert_eq!(p.kind, JointKind::Prismatic);
                 assert_eq!(p.point, [0.0; 3]);
                 assert_eq!(sc.w, DVec3::ZERO);
                 assert!(sc.v.abs_diff_eq(x / x.length(), 1e-15));

@@ -36,7 +36,7 @@
 use crate::params::{JointAngles, PartGaussians, Screws, softmax_into};
 use glam::{DMat3, DVec3};
 use rayon::prelude::*;
-use screwsplat_math::{Screw, ScrewKind};
+use screwsplat_math::{JointKind, Screw};
 use screwsplat_render::{Gaussians, Gradients, Labels, sh_coeffs_for_degree};
 
 /// Gaussians per parallel work item; fixed so that reductions are
@@ -187,8 +187,8 @@ fn sigmoid32(x: f32) -> f32 {
 /// `q_R` of a screw motion; see the module docs.
 fn motion_quat(screw: &Screw, theta: f64) -> [f64; 4] {
     match screw.kind {
-        ScrewKind::Prismatic => [1.0, 0.0, 0.0, 0.0],
-        ScrewKind::Revolute => {
+        JointKind::Prismatic => [1.0, 0.0, 0.0, 0.0],
+        JointKind::Revolute => {
             let (s, c) = (0.5 * theta).sin_cos();
             [c, s * screw.w.x, s * screw.w.y, s * screw.w.z]
         }
@@ -318,7 +318,7 @@ pub fn replicate(
     let any_rotation = motions
         .iter()
         .zip(&screws.items)
-        .any(|(m, s)| m.is_some() && s.kind == ScrewKind::Revolute);
+        .any(|(m, s)| m.is_some() && s.kind == JointKind::Revolute);
 
     // Pass 1: how many copies each Gaussian keeps.
     let mut counts = vec![0u32; n];
@@ -659,7 +659,7 @@ pub fn backward(
         for (a, dw) in d_w.iter_mut().enumerate() {
             *dw = frob(&d_r, &jac.dr_dw[a]) + d_t.dot(jac.dt_dw[a]);
         }
-        if screw.kind == ScrewKind::Revolute {
+        if screw.kind == JointKind::Revolute {
             // q_R = (cos(theta/2), sin(theta/2) w).
             let (sn, cs) = (0.5 * mo.theta).sin_cos();
             let wv = screw.w;

@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use glam::DVec3;
 use rand::Rng;
-use screwsplat_math::{Screw, ScrewKind};
+use screwsplat_math::{JointKind, Screw};
 use screwsplat_model::*;
 use screwsplat_render::{Gaussians, Gradients};
 
@@ -73,7 +73,7 @@ fn qmul(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
 
 /// What the reference needs besides the parameters.
 struct Layout {
-    kinds: Vec<ScrewKind>,
+    kinds: Vec<JointKind>,
     map: AngleMap,
     fixed: Vec<bool>,
     n_parts: usize,
@@ -129,18 +129,18 @@ fn reference_loss(p: &Flat, layout: &Layout, map: &ReplicaMap, w: &Gradients) ->
             let pt = DVec3::new(sp[3 * j], sp[3 * j + 1], sp[3 * j + 2]);
             let u = x / x.length();
             let screw = match kinds[j] {
-                ScrewKind::Revolute => Screw {
+                JointKind::Revolute => Screw {
                     kind: kinds[j],
                     w: u,
                     v: -u.cross(pt),
                 },
-                ScrewKind::Prismatic => Screw {
+                JointKind::Prismatic => Screw {
                     kind: kinds[j],
                     w: DVec3::ZERO,
                     v: u,
                 },
             };
-            let h = if kinds[j] == ScrewKind::Revolute {
+            let h = if kinds[j] == JointKind::Revolute {
                 1.57
             } else {
                 0.3
@@ -151,11 +151,11 @@ fn reference_loss(p: &Flat, layout: &Layout, map: &ReplicaMap, w: &Gradients) ->
             };
             let motion = screw.exp(theta);
             let qr = match kinds[j] {
-                ScrewKind::Revolute => {
+                JointKind::Revolute => {
                     let (s, c) = (theta / 2.0).sin_cos();
                     [c, s * screw.w.x, s * screw.w.y, s * screw.w.z]
                 }
-                ScrewKind::Prismatic => [1.0, 0.0, 0.0, 0.0],
+                JointKind::Prismatic => [1.0, 0.0, 0.0, 0.0],
             };
             let gamma = if fixed[j] { 1.0 } else { sig(gl[j]) };
             (motion.transform_point(mu), qmul(qr, q), gamma * m[part])

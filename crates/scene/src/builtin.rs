@@ -8,7 +8,7 @@
 //! distinct textured hues; positive joint values open.
 
 use crate::mesh::Mesh;
-use crate::object::{ArticulatedObject, Joint, JointKind, Link};
+use crate::object::{ArticulatedObject, Joint, Link, UrdfJointType};
 use crate::procedural::{self, MeshBuilder};
 use glam::{Vec3, vec3};
 use screwsplat_math::Rigid;
@@ -99,7 +99,7 @@ impl Assembly {
     fn attach(
         &mut self,
         link: &str,
-        kind: JointKind,
+        kind: UrdfJointType,
         mut mesh: Mesh,
         point: Vec3,
         axis: Vec3,
@@ -302,7 +302,7 @@ fn laptop() -> ArticulatedObject {
     );
     assembly.attach(
         "lid",
-        JointKind::Revolute,
+        UrdfJointType::Revolute,
         mb.finish(),
         vec3(x0, 0.0, l0),
         Vec3::NEG_Y,
@@ -339,7 +339,7 @@ fn drawer() -> ArticulatedObject {
     });
     assembly.attach(
         "drawer",
-        JointKind::Prismatic,
+        UrdfJointType::Prismatic,
         drawer,
         vec3(front, 0.0, 0.0),
         Vec3::X,
@@ -391,7 +391,7 @@ fn fridge() -> ArticulatedObject {
     );
     assembly.attach(
         "door",
-        JointKind::Revolute,
+        UrdfJointType::Revolute,
         mb.finish(),
         vec3(front, max.y, 0.0),
         Vec3::Z,
@@ -439,7 +439,7 @@ fn storage3() -> ArticulatedObject {
     handle(&mut mb, metal, front + 0.015, -0.022, 0.0, 0.11, true);
     assembly.attach(
         "door",
-        JointKind::Revolute,
+        UrdfJointType::Revolute,
         mb.finish(),
         vec3(front, min.y, 0.0),
         Vec3::NEG_Z,
@@ -469,7 +469,7 @@ fn storage3() -> ArticulatedObject {
         let centre = vec3(front, 0.5 * max.y, 0.5 * (z0 + z1));
         assembly.attach(
             name,
-            JointKind::Prismatic,
+            UrdfJointType::Prismatic,
             part,
             centre,
             Vec3::X,
@@ -513,7 +513,7 @@ fn box_lid() -> ArticulatedObject {
     );
     assembly.attach(
         "lid",
-        JointKind::Revolute,
+        UrdfJointType::Revolute,
         mb.finish(),
         vec3(min.x, 0.0, z0),
         Vec3::NEG_Y,
@@ -566,7 +566,7 @@ fn fridge_wide() -> ArticulatedObject {
     );
     assembly.attach(
         "door",
-        JointKind::Revolute,
+        UrdfJointType::Revolute,
         mb.finish(),
         vec3(front, max.y, 0.0),
         Vec3::Z,
@@ -642,7 +642,7 @@ fn drawer_column(
         );
         assembly.attach(
             name,
-            JointKind::Prismatic,
+            UrdfJointType::Prismatic,
             part,
             centre,
             Vec3::X,
@@ -783,7 +783,7 @@ fn cabinet5() -> ArticulatedObject {
         handle(&mut dm, metal, front + 0.015, free, 0.0, 0.11, true);
         assembly.attach(
             name,
-            JointKind::Revolute,
+            UrdfJointType::Revolute,
             dm.finish(),
             vec3(front, hinge_y, 0.0),
             axis,
@@ -884,14 +884,14 @@ mod tests {
 
     #[test]
     fn builtin_joint_types() {
-        let kinds = |name: &str| -> Vec<JointKind> {
+        let kinds = |name: &str| -> Vec<UrdfJointType> {
             let o = builtin(name).unwrap();
             o.movable_joints()
                 .iter()
                 .map(|&j| o.joints[j].kind)
                 .collect()
         };
-        use JointKind::{Prismatic, Revolute};
+        use UrdfJointType::{Prismatic, Revolute};
         assert_eq!(kinds("laptop"), [Revolute]);
         assert_eq!(kinds("drawer"), [Prismatic]);
         assert_eq!(kinds("fridge"), [Revolute]);
@@ -1050,7 +1050,7 @@ mod tests {
             let closed = o.posed_parts(&zero);
             for (k, &ji) in o.movable_joints().iter().enumerate() {
                 let j = &o.joints[ji];
-                if j.kind != JointKind::Prismatic {
+                if j.kind != UrdfJointType::Prismatic {
                     continue;
                 }
                 let axis = o.world_joints(&zero)[k].axis;

@@ -14,7 +14,7 @@ pub mod sample;
 pub mod urdf;
 
 pub use mesh::{Material, Mesh, Texture, Triangle};
-pub use object::{ArticulatedObject, Joint, JointKind, Link, Placement, WorldJoint};
+pub use object::{ArticulatedObject, Joint, Link, Placement, UrdfJointType, WorldJoint};
 
 /// Errors from loading or building an object.
 #[derive(Debug, thiserror::Error)]

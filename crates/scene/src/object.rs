@@ -8,7 +8,7 @@ use screwsplat_math::Rigid;
 /// Joint types of URDF.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum JointKind {
+pub enum UrdfJointType {
     /// Rigid attachment.
     Fixed,
     /// Rotation about the axis within limits.
@@ -19,7 +19,7 @@ pub enum JointKind {
     Continuous,
 }
 
-impl JointKind {
+impl UrdfJointType {
     /// Parses a URDF joint type name.
     pub fn parse(s: &str) -> Option<Self> {
         match s {
@@ -57,7 +57,7 @@ pub struct Joint {
     /// Joint name.
     pub name: String,
     /// Joint type.
-    pub kind: JointKind,
+    pub kind: UrdfJointType,
     /// Parent link index.
     pub parent: usize,
     /// Child link index.
@@ -75,11 +75,11 @@ impl Joint {
     /// Child-in-parent transform at joint value `q`.
     pub fn transform(&self, q: f64) -> Rigid {
         let motion = match self.kind {
-            JointKind::Fixed => Rigid::IDENTITY,
-            JointKind::Revolute | JointKind::Continuous => {
+            UrdfJointType::Fixed => Rigid::IDENTITY,
+            UrdfJointType::Revolute | UrdfJointType::Continuous => {
                 Rigid::rotation_about(self.axis, DVec3::ZERO, q)
             }
-            JointKind::Prismatic => Rigid::from_translation(self.axis * q),
+            UrdfJointType::Prismatic => Rigid::from_translation(self.axis * q),
         };
         self.origin * motion
     }
@@ -114,7 +114,7 @@ impl Placement {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WorldJoint {
     /// Revolute (continuous counts as revolute) or prismatic.
-    pub kind: JointKind,
+    pub kind: UrdfJointType,
     /// Unit axis direction in the world.
     pub axis: DVec3,
     /// A point on the axis in the world (the joint frame origin).
@@ -325,9 +325,9 @@ impl ArticulatedObject {
                 let j = &self.joints[ji];
                 let frame = poses[j.parent] * j.origin;
                 let kind = if j.kind.is_rotational() {
-                    JointKind::Revolute
+                    UrdfJointType::Revolute
                 } else {
-                    JointKind::Prismatic
+                    UrdfJointType::Prismatic
                 };
                 WorldJoint {
                     kind,
@@ -439,7 +439,7 @@ mod tests {
         let joints = vec![
             Joint {
                 name: "fix".into(),
-                kind: JointKind::Fixed,
+                kind: UrdfJointType::Fixed,
                 parent: 0,
                 child: 1,
                 origin: Rigid::IDENTITY,
@@ -448,7 +448,7 @@ mod tests {
             },
             Joint {
                 name: "rev".into(),
-                kind: JointKind::Revolute,
+                kind: UrdfJointType::Revolute,
                 parent: 1,
                 child: 2,
                 origin: Rigid::from_translation(DVec3::new(1.0, 0.0, 0.0)),
@@ -457,7 +457,7 @@ mod tests {
             },
             Joint {
                 name: "pri".into(),
-                kind: JointKind::Prismatic,
+                kind: UrdfJointType::Prismatic,
                 parent: 2,
                 child: 3,
                 origin: Rigid::IDENTITY,
@@ -504,7 +504,7 @@ mod tests {
         assert!(ArticulatedObject::new("x", links.clone(), vec![]).is_err());
         let j = |p, c| Joint {
             name: "j".into(),
-            kind: JointKind::Fixed,
+            kind: UrdfJointType::Fixed,
             parent: p,
             child: c,
             origin: Rigid::IDENTITY,

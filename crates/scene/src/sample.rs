@@ -144,7 +144,7 @@ pub fn sample_parts(obj: &ArticulatedObject, q: &[f64], n: usize, seed: u64) -> 
 mod tests {
     use super::*;
     use crate::mesh::Material;
-    use crate::object::{Joint, JointKind, Link};
+    use crate::object::{Joint, Link, UrdfJointType};
     use glam::{Vec2, Vec3};
     use screwsplat_math::Rigid;
 
@@ -185,7 +185,7 @@ mod tests {
         ];
         let joints = vec![Joint {
             name: "hinge".into(),
-            kind: JointKind::Revolute,
+            kind: UrdfJointType::Revolute,
             parent: 0,
             child: 1,
             origin: Rigid::from_translation(DVec3::X),
@@ -292,7 +292,7 @@ mod tests {
         ];
         let joints = vec![Joint {
             name: "slide".into(),
-            kind: JointKind::Prismatic,
+            kind: UrdfJointType::Prismatic,
             parent: 0,
             child: 1,
             origin: Rigid::IDENTITY,

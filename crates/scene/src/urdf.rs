@@ -9,7 +9,7 @@
 use crate::SceneError;
 use crate::mesh::{Material, Mesh, Triangle};
 use crate::obj::{DEFAULT_DIFFUSE, TextureCache, load_obj_cached};
-use crate::object::{ArticulatedObject, Joint, JointKind, Link};
+use crate::object::{ArticulatedObject, Joint, Link, UrdfJointType};
 use glam::{DVec3, Vec2, Vec3};
 use roxmltree::Node;
 use screwsplat_math::Rigid;
@@ -299,7 +299,7 @@ fn parse_joint(node: Node, index: &HashMap<&str, usize>) -> Result<Joint, String
     let ty = node
         .attribute("type")
         .ok_or_else(|| format!("joint '{name}' has no type"))?;
-    let kind = JointKind::parse(ty).ok_or_else(|| {
+    let kind = UrdfJointType::parse(ty).ok_or_else(|| {
         format!(
             "joint '{name}' has unsupported type '{ty}' \
              (expected fixed, revolute, prismatic or continuous)"
@@ -323,7 +323,7 @@ fn parse_joint(node: Node, index: &HashMap<&str, usize>) -> Result<Joint, String
         None => DVec3::X,
     };
     let limits = match kind {
-        JointKind::Revolute | JointKind::Prismatic => {
+        UrdfJointType::Revolute | UrdfJointType::Prismatic => {
             let limit = element(node, "limit")
                 .ok_or_else(|| format!("{ty} joint '{name}' has no <limit>"))?;
             // URDF defaults missing bounds to zero.
@@ -337,7 +337,7 @@ fn parse_joint(node: Node, index: &HashMap<&str, usize>) -> Result<Joint, String
             };
             Some((bound("lower")?, bound("upper")?))
         }
-        JointKind::Fixed | JointKind::Continuous => None,
+        UrdfJointType::Fixed | UrdfJointType::Continuous => None,
     };
     Ok(Joint {
         name: name.to_string(),
@@ -388,7 +388,7 @@ mod tests {
         Some(obj)
     }
 
-    fn kinds(obj: &ArticulatedObject) -> Vec<JointKind> {
+    fn kinds(obj: &ArticulatedObject) -> Vec<UrdfJointType> {
         obj.movable_joints()
             .into_iter()
             .map(|j| obj.joints[j].kind)
@@ -423,7 +423,7 @@ mod tests {
             return;
         };
         assert_eq!(obj.name, "laptop-10040");
-        assert_eq!(kinds(&obj), [JointKind::Revolute]);
+        assert_eq!(kinds(&obj), [UrdfJointType::Revolute]);
         assert_eq!(obj.part_count(), 2);
         let link = |n: &str| obj.links.iter().position(|l| l.name == n).unwrap();
         assert!(obj.links[link("base")].mesh.triangles.is_empty());
@@ -432,7 +432,7 @@ mod tests {
         // Axis [-1 0 0] through the base joint's rpy (pi/2, 0, -pi/2): world y,
         // as in the Blender ground truth of this laptop.
         let wj = obj.world_joints(&[0.0]);
-        assert_eq!(wj[0].kind, JointKind::Revolute);
+        assert_eq!(wj[0].kind, UrdfJointType::Revolute);
         assert_parallel(wj[0].axis, DVec3::Y);
         assert!(
             wj[0]
@@ -485,13 +485,13 @@ mod tests {
             return;
         };
         assert_eq!(obj.name, "drawer-20279");
-        assert_eq!(kinds(&obj), [JointKind::Prismatic]);
+        assert_eq!(kinds(&obj), [UrdfJointType::Prismatic]);
         assert_eq!(obj.joints.len(), 2);
         let lim = obj.joint_limits()[0];
         assert!((lim.0 + 0.188).abs() < 1e-9 && (lim.1 - 0.2).abs() < 1e-12);
         // Axis [0 0 1] through rpy (pi/2, 0, -pi/2) is world -x.
         let wj = obj.world_joints(&[0.0]);
-        assert_eq!(wj[0].kind, JointKind::Prismatic);
+        assert_eq!(wj[0].kind, UrdfJointType::Prismatic);
         assert!(wj[0].axis.abs_diff_eq(-DVec3::X, 1e-9), "{}", wj[0].axis);
         let a = obj.posed_parts(&[0.0]);
         let b = obj.posed_parts(&[0.15]);
@@ -508,7 +508,10 @@ mod tests {
         let Some(obj) = partnet("storage-40147") else {
             return;
         };
-        assert_eq!(kinds(&obj), [JointKind::Revolute, JointKind::Prismatic]);
+        assert_eq!(
+            kinds(&obj),
+            [UrdfJointType::Revolute, UrdfJointType::Prismatic]
+        );
         assert_eq!(obj.part_count(), 3);
         let wj = obj.world_joints(&[0.0, 0.0]);
         // The door turns about the vertical; the drawer slides along -x.

@@ -10,12 +10,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use screwsplat_data::{
-    Configuration, Dataset, Format, Frame, GroundTruth, GtJoint, JointType, SurfaceSamples,
-    WriteMeta,
+    Configuration, Dataset, Format, Frame, GroundTruth, GtJoint, SurfaceSamples, WriteMeta,
 };
+use screwsplat_math::JointKind;
 use screwsplat_math::{Camera, RigSpec};
 use screwsplat_meshrender::{RenderOptions, render};
-use screwsplat_scene::{ArticulatedObject, JointKind, Placement, builtin, sample, urdf};
+use screwsplat_scene::{ArticulatedObject, Placement, UrdfJointType, builtin, sample, urdf};
 use std::path::{Path, PathBuf};
 
 /// Errors of synthesis.
@@ -301,17 +301,17 @@ pub fn ground_truth_joints(
             let point = wj.point + wj.axis * (center - wj.point).dot(wj.axis);
             // Joint values are in the object's own units; translations scale
             // with the placement, rotations do not.
-            let unit = if wj.kind == JointKind::Prismatic {
+            let unit = if wj.kind == UrdfJointType::Prismatic {
                 obj.placement.scale
             } else {
                 1.0
             };
             GtJoint {
                 name: names[i].clone(),
-                kind: if wj.kind == JointKind::Prismatic {
-                    JointType::Prismatic
+                kind: if wj.kind == UrdfJointType::Prismatic {
+                    JointKind::Prismatic
                 } else {
-                    JointType::Revolute
+                    JointKind::Revolute
                 },
                 axis: wj.axis,
                 point,
@@ -465,8 +465,8 @@ pub fn format_values(joints: &[GtJoint], values: &[f64]) -> String {
         .iter()
         .zip(joints)
         .map(|(v, j)| match j.kind {
-            JointType::Revolute => format!("{:.1} deg", v.to_degrees()),
-            JointType::Prismatic => format!("{v:.3} m"),
+            JointKind::Revolute => format!("{:.1} deg", v.to_degrees()),
+            JointKind::Prismatic => format!("{v:.3} m"),
         })
         .collect::<Vec<_>>()
         .join(", ")

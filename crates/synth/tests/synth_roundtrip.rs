@@ -150,7 +150,7 @@ fn partnet_storage_round_trip_and_projection() {
     let drawer = gt
         .joints
         .iter()
-        .find(|j| j.kind == screwsplat_data::JointType::Prismatic)
+        .find(|j| j.kind == screwsplat_math::JointKind::Prismatic)
         .unwrap();
     assert!(
         drawer.limits[1] < 0.6 && drawer.limits[1] > 0.05,

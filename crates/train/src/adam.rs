@@ -1157,7 +1157,7 @@ pub fn load_state(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use screwsplat_math::{Screw, ScrewKind};
+    use screwsplat_math::{JointKind, Screw};
     use screwsplat_model::{JointAngles, PartGaussians, ScrewPrimitive, Screws};
 
     /// A small model: `n` Gaussians, one revolute and one prismatic screw,
@@ -1167,7 +1167,7 @@ mod tests {
             items: vec![
                 ScrewPrimitive::new(
                     Screw {
-                        kind: ScrewKind::Revolute,
+                        kind: JointKind::Revolute,
                         w: glam::DVec3::Z,
                         v: glam::DVec3::new(0.1, 0.0, 0.0),
                     },

@@ -10,10 +10,9 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use screwsplat_data::Dataset;
-use screwsplat_math::{Camera, ScrewKind};
+use screwsplat_math::{Camera, JointKind};
 use screwsplat_model::{JointAngles, Model, ReplicateOptions, ScrewPrimitive, Screws};
 use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
-use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Errors of a fit.
@@ -706,8 +705,8 @@ impl<'a> Trainer<'a> {
             .filter(|&j| self.model.screws.gamma(j) > self.config.min_confidence)
             .map(|j| {
                 let k = match self.model.screws.items[j].kind {
-                    ScrewKind::Revolute => 'r',
-                    ScrewKind::Prismatic => 'p',
+                    JointKind::Revolute => 'r',
+                    JointKind::Prismatic => 'p',
                 };
                 format!("{k}{j}")
             })
@@ -736,16 +735,7 @@ impl<'a> Trainer<'a> {
             confidences: (0..self.model.screws.len())
                 .map(|j| self.model.screws.gamma(j))
                 .collect(),
-            screw_kinds: self
-                .model
-                .screws
-                .items
-                .iter()
-                .map(|s| match s.kind {
-                    ScrewKind::Revolute => "revolute".to_string(),
-                    ScrewKind::Prismatic => "prismatic".to_string(),
-                })
-                .collect(),
+            screw_kinds: self.model.screws.items.iter().map(|s| s.kind).collect(),
             angle_ranges: (0..ns).map(|j| self.model.angle_range(j) as f32).collect(),
             axes: (0..ns)
                 .map(|j| self.model.screws.screw(j).direction().as_vec3().to_array())
@@ -820,38 +810,6 @@ pub fn first_non_finite_parameter(model: &Model) -> Option<&'static str> {
         return Some("joint angles");
     }
     None
-}
-
-/// Where run files go.
-pub fn run_paths(run: &Path) -> RunPaths {
-    RunPaths {
-        model: run.join("model.ssm"),
-        checkpoint: run.join("checkpoint.ssm"),
-        optimizer: run.join("checkpoint.opt"),
-        report: run.join("report.json"),
-        log: run.join("train_log.jsonl"),
-        curves: run.join("curves.png"),
-        config: run.join("config.json"),
-    }
-}
-
-/// Files of a run folder.
-#[derive(Debug, Clone)]
-pub struct RunPaths {
-    /// The final model.
-    pub model: PathBuf,
-    /// The latest checkpoint of the model.
-    pub checkpoint: PathBuf,
-    /// The optimiser state of that checkpoint.
-    pub optimizer: PathBuf,
-    /// The report.
-    pub report: PathBuf,
-    /// Training curves, one JSON record per line.
-    pub log: PathBuf,
-    /// A plot of the curves.
-    pub curves: PathBuf,
-    /// The configuration of the run.
-    pub config: PathBuf,
 }
 
 #[cfg(test)]

@@ -15,5 +15,4 @@ pub mod split;
 
 pub use config::{Preset, Schedule, Spawn, TrainConfig};
 pub use fit::{StepInfo, TrainError, Trainer};
-pub use report::{JointReport, RunReport};
 pub use run::{FitOptions, fit};

@@ -5,6 +5,7 @@
 //! Non-finite values (a diverged loss, an infinite PSNR) are written as JSON
 //! `null` and read back as NaN.
 
+use screwsplat_math::JointKind;
 use screwsplat_viz::Canvas;
 use screwsplat_viz::plot::{Series, line_plot, palette};
 use serde::{Deserialize, Deserializer, Serialize};
@@ -35,8 +36,8 @@ pub struct LogRecord {
     /// Confidence `gamma_j` of every screw.
     #[serde(deserialize_with = "f32s_or_nan")]
     pub confidences: Vec<f32>,
-    /// Kind of every screw, `"revolute"` or `"prismatic"`.
-    pub screw_kinds: Vec<String>,
+    /// Kind of every screw.
+    pub screw_kinds: Vec<JointKind>,
     /// Range (max - min over configurations) of every screw's joint value:
     /// radians for revolute screws, scene units for prismatic ones.
     #[serde(default, deserialize_with = "f32s_or_nan")]
@@ -213,11 +214,11 @@ const PANEL_H: u32 = 240;
 const TITLE_H: u32 = 28;
 
 /// `r3` or `p3`: the kind's first letter and the screw index.
-fn screw_name(kind: Option<&String>, j: usize) -> String {
-    let k = match kind.map(String::as_str) {
-        Some("revolute") => 'r',
-        Some("prismatic") => 'p',
-        _ => 's',
+fn screw_name(kind: Option<&JointKind>, j: usize) -> String {
+    let k = match kind {
+        Some(JointKind::Revolute) => 'r',
+        Some(JointKind::Prismatic) => 'p',
+        None => 's',
     };
     format!("{k}{j}")
 }
@@ -315,7 +316,13 @@ mod tests {
             gaussians: 10_000 + step as usize,
             confidences: (0..n_screws).map(|j| 0.9 - 0.2 * t * j as f32).collect(),
             screw_kinds: (0..n_screws)
-                .map(|j| if j % 2 == 0 { "revolute" } else { "prismatic" }.to_string())
+                .map(|j| {
+                    if j % 2 == 0 {
+                        JointKind::Revolute
+                    } else {
+                        JointKind::Prismatic
+                    }
+                })
                 .collect(),
             angle_ranges: vec![0.1; n_screws],
             axes: vec![[0.0, 0.0, 1.0]; n_screws],

@@ -19,7 +19,7 @@
 
 use crate::fit::target_rgb;
 use screwsplat_data::Dataset;
-use screwsplat_math::ScrewKind;
+use screwsplat_math::JointKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
 use screwsplat_render::{
     CpuBackend, Labels, RasterBackend, RasterConfig, RenderError, SsimTarget, ssim_to,
@@ -274,9 +274,9 @@ const REVALUE_REFINEMENTS: usize = 3;
 const REVALUE_SLIDE: (f64, f64) = (0.3, 0.025);
 
 /// The values tried for a screw of `kind` at `value`, itself excluded.
-fn value_grid(kind: ScrewKind, value: f64) -> Vec<f64> {
+fn value_grid(kind: JointKind, value: f64) -> Vec<f64> {
     match kind {
-        ScrewKind::Revolute => (1..REVALUE_TURN_STEPS)
+        JointKind::Revolute => (1..REVALUE_TURN_STEPS)
             .map(|i| {
                 let d = std::f64::consts::TAU * i as f64 / REVALUE_TURN_STEPS as f64;
                 value
@@ -287,7 +287,7 @@ fn value_grid(kind: ScrewKind, value: f64) -> Vec<f64> {
                     }
             })
             .collect(),
-        ScrewKind::Prismatic => {
+        JointKind::Prismatic => {
             let (span, step) = REVALUE_SLIDE;
             let n = (span / step).round() as i64;
             (-n..=n)
@@ -302,8 +302,8 @@ fn value_grid(kind: ScrewKind, value: f64) -> Vec<f64> {
 /// `agree` by at least a step of the value grid.
 fn moved_configs(model: &Model, j: usize, agree: usize) -> Vec<usize> {
     let per_unit = match model.screws.items[j].kind {
-        ScrewKind::Revolute => REVALUE_TURN_STEPS as f64 / std::f64::consts::TAU,
-        ScrewKind::Prismatic => 1.0 / REVALUE_SLIDE.1,
+        JointKind::Revolute => REVALUE_TURN_STEPS as f64 / std::f64::consts::TAU,
+        JointKind::Prismatic => 1.0 / REVALUE_SLIDE.1,
     };
     let v = model.angles.angle(agree, j);
     (0..model.n_configs())
@@ -372,8 +372,8 @@ pub(crate) fn search_value(
     // Then narrow down around the best grid value, a third of the step at
     // a time.
     let mut step = match kind {
-        ScrewKind::Revolute => std::f64::consts::TAU / REVALUE_TURN_STEPS as f64,
-        ScrewKind::Prismatic => REVALUE_SLIDE.1,
+        JointKind::Revolute => std::f64::consts::TAU / REVALUE_TURN_STEPS as f64,
+        JointKind::Prismatic => REVALUE_SLIDE.1,
     };
     for _ in 0..REVALUE_REFINEMENTS {
         step /= 3.0;
@@ -417,8 +417,8 @@ fn is_duplicate(model: &Model, j: usize, t: usize, max_axis_deg: f64) -> bool {
         return false;
     }
     match a.kind {
-        ScrewKind::Prismatic => true,
-        ScrewKind::Revolute => {
+        JointKind::Prismatic => true,
+        JointKind::Revolute => {
             let (pa, pb) = (
                 a.point_nearest(glam::DVec3::ZERO),
                 b.point_nearest(glam::DVec3::ZERO),

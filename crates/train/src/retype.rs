@@ -12,7 +12,7 @@
 //! about a line at or inside it, so it is never tried.
 
 use crate::redundancy::{FoldViews, search_value};
-use screwsplat_math::{Screw, ScrewKind};
+use screwsplat_math::{JointKind, Screw};
 use screwsplat_model::{Model, ReplicateOptions, ScrewPrimitive};
 use screwsplat_render::{RasterConfig, RenderError};
 use serde::{Deserialize, Serialize};
@@ -91,7 +91,7 @@ pub fn retype_slides(
     let mut before = views.loss(model, raster, ropts, lambda)?;
     for j in 0..model.screws.len() {
         let item = model.screws.items[j];
-        if item.kind != ScrewKind::Revolute || item.fixed_confidence {
+        if item.kind != JointKind::Revolute || item.fixed_confidence {
             continue;
         }
         let Some((centre, rms)) = part_extent(model, j) else {
@@ -141,7 +141,7 @@ mod tests {
         let centre = DVec3::ZERO;
         let angles = [0.0, 0.01, -0.02];
         let (slide, values) = slide_for(&hinge, centre, &angles).unwrap();
-        assert_eq!(slide.kind, ScrewKind::Prismatic);
+        assert_eq!(slide.kind, JointKind::Prismatic);
         for (&a, &v) in angles.iter().zip(&values) {
             let by_hinge = hinge.exp(a).transform_point(centre);
             let by_slide = slide.exp(v).transform_point(centre);

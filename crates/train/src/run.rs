@@ -4,12 +4,13 @@
 use crate::adam::ModelOptimizer;
 use crate::config::TrainConfig;
 use crate::densify::DensifyStats;
-use crate::fit::{StepInfo, TrainError, Trainer, phase, run_paths, start_seed};
+use crate::fit::{StepInfo, TrainError, Trainer, phase, start_seed};
 use crate::log::{TrainLog, plot_curves, read_log};
-use crate::report::{REPORT_FORMAT, RunReport, joints, peak_memory_mib};
+use crate::report::peak_memory_mib;
 use screwsplat_data::Dataset;
 use screwsplat_model::{load_model, save_model};
 use screwsplat_render::{CpuBackend, RasterBackend};
+use screwsplat_run::{REPORT_FORMAT, RunPaths, RunReport, joints};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -40,15 +41,11 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
     TrainError::Io(format!("{}: {e}", path.display()))
 }
 
-/// Writes `bytes` to `path` atomically (temporary file, then rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| io_err(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io_err(path, e))
+/// Writes `bytes` to `path` atomically and synced
+/// ([`screwsplat_run::write_atomic`]).
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    screwsplat_run::write_atomic(path, bytes).map_err(|e| TrainError::Io(e.to_string()))
 }
-
-/// Folder of a run holding its independent starts, one subfolder each.
-pub const STARTS_DIR: &str = "starts";
 
 /// The independent starts of a fit and the one that went on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,7 +83,7 @@ fn save_checkpoint(
     seconds: f64,
     meta: &CheckpointMeta,
 ) -> Result<(), TrainError> {
-    let p = run_paths(dir);
+    let p = RunPaths::new(dir);
     crate::adam::save_state(&p.optimizer, &t.optimizer, &t.stats)
         .map_err(|e| io_err(&p.optimizer, e))?;
     let extra = serde_json::json!({
@@ -109,7 +106,7 @@ fn save_checkpoint(
 /// Loads the checkpoint in `dir` into `t`; returns the seconds spent so far
 /// and what else it records.
 fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMeta), TrainError> {
-    let p = run_paths(dir);
+    let p = RunPaths::new(dir);
     let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
     let (opt, stats): (ModelOptimizer, DensifyStats) =
         crate::adam::load_state(&p.optimizer).map_err(|e| io_err(&p.optimizer, e))?;
@@ -189,7 +186,7 @@ fn train_to(
     phase_time: &mut PhaseTime,
     progress: &mut FitProgress<'_>,
 ) -> Result<f64, TrainError> {
-    let p = run_paths(dir);
+    let p = RunPaths::new(dir);
     let window = t.schedule.select_window();
     let compares = t.config.starts > 1 && meta.starts.is_none();
     let started = Instant::now();
@@ -273,9 +270,9 @@ fn run_starts<'a>(
     let mut seconds_all = 0.0;
     let end = s.select_at.min(opts.stop_after.unwrap_or(u64::MAX));
     for i in 0..n {
-        let dir = opts.run_dir.join(STARTS_DIR).join(i.to_string());
+        let dir = RunPaths::new(&opts.run_dir).start(i);
         std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
-        let p = run_paths(&dir);
+        let p = RunPaths::new(&dir);
         let mut t = Trainer::for_start(dataset, config.clone(), i)?;
         let mut seconds = 0.0;
         let mut meta = CheckpointMeta {
@@ -353,7 +350,7 @@ fn run_starts<'a>(
     let chosen = (0..losses.len())
         .min_by(|&a, &b| key(losses[a]).total_cmp(&key(losses[b])).then(a.cmp(&b)))
         .unwrap_or(0) as u64;
-    let dir = opts.run_dir.join(STARTS_DIR).join(chosen.to_string());
+    let dir = RunPaths::new(&opts.run_dir).start(chosen);
     let mut t = Trainer::for_start(dataset, config.clone(), chosen)?;
     load_checkpoint(&mut t, &dir)?;
     Ok(StartsOutcome::Chosen {
@@ -375,8 +372,8 @@ pub fn fit(
     progress: &mut dyn FnMut(&StepInfo),
 ) -> Result<RunReport, TrainError> {
     let dir = &opts.run_dir;
-    let p = run_paths(dir);
-    let starts_dir = dir.join(STARTS_DIR);
+    let p = RunPaths::new(dir);
+    let starts_dir = p.starts.clone();
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
     let mut config = opts.config.clone();
     if opts.resume {
@@ -423,7 +420,7 @@ pub fn fit(
                     seconds,
                 } => {
                     t = *trainer;
-                    let won = run_paths(&starts_dir.join(choice.chosen.to_string()));
+                    let won = RunPaths::new(&p.start(choice.chosen));
                     let bytes = std::fs::read(&won.log).map_err(|e| io_err(&won.log, e))?;
                     write_atomic(&p.log, &bytes)?;
                     meta = CheckpointMeta {
@@ -437,7 +434,7 @@ pub fn fit(
                     // The run's own checkpoint now holds the chosen start;
                     // the starts keep their logs.
                     for i in 0..n_starts {
-                        let sp = run_paths(&starts_dir.join(i.to_string()));
+                        let sp = RunPaths::new(&p.start(i));
                         for f in [&sp.checkpoint, &sp.optimizer] {
                             if f.exists() {
                                 std::fs::remove_file(f).map_err(|e| io_err(f, e))?;
@@ -559,7 +556,7 @@ fn report(
     let base = (0..t.model.gaussians.len())
         .filter(|&i| t.model.dominant_part(i) == 0)
         .count();
-    let log = read_log(&run_paths(&opts.run_dir).log).unwrap_or_default();
+    let log = read_log(&RunPaths::new(&opts.run_dir).log).unwrap_or_default();
     let mut recovered = joints(&t.model, t.config.min_confidence);
     crate::report::mark_evidence(&mut recovered, &t.folds.kept_costs);
     RunReport {

@@ -155,7 +155,7 @@ fn start_losses(run: &std::path::Path, i: usize, from: u64, to: u64) -> Vec<f64>
         .collect()
 }
 
-fn starts_of(rep: &screwsplat_train::RunReport) -> (Vec<u64>, Vec<f64>, u64) {
+fn starts_of(rep: &screwsplat_run::RunReport) -> (Vec<u64>, Vec<f64>, u64) {
     let s = &rep.extra["starts"];
     let seeds = s["seeds"]
         .as_array()

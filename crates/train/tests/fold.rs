@@ -379,7 +379,7 @@ fn a_drawer_carried_by_a_far_hinge_becomes_its_slide() {
     assert_eq!(decisions.len(), 1, "{decisions:?}");
     assert!(decisions[0].lever > 3.0, "{decisions:?}");
     let slide = broken.screws.screw(0);
-    assert_eq!(slide.kind, screwsplat_math::ScrewKind::Prismatic);
+    assert_eq!(slide.kind, screwsplat_math::JointKind::Prismatic);
     let dir = slide.direction();
     assert!(dir.z.abs() > 0.999, "{dir}");
     for (k, v) in DRAWER_VALUES.iter().enumerate() {

@@ -1,8 +1,9 @@
 //! End to end: the fast preset recognises the joint of small built-in
 //! objects from their images alone (64x48, 24 views, 5 configurations).
 
-use screwsplat_data::{Dataset, JointType};
+use screwsplat_data::Dataset;
 use screwsplat_eval::{JointLine, compare_joints};
+use screwsplat_math::JointKind;
 use screwsplat_synth::{ObjectSource, SynthOptions, load_object, synthesize};
 use screwsplat_train::{FitOptions, TrainConfig, fit};
 
@@ -22,7 +23,7 @@ fn tiny(object: &str) -> Dataset {
 /// Fits `object` with the default (fast) configuration and checks that
 /// exactly one joint of type `kind` comes out, with its axis within 5
 /// degrees and, for a revolute joint, its axis line within 2 cm.
-fn recognises(object: &str, kind: JointType) {
+fn recognises(object: &str, kind: JointKind) {
     let ds = tiny(object);
     let dir = tempfile::tempdir().unwrap();
     let opts = FitOptions {
@@ -52,7 +53,7 @@ fn recognises(object: &str, kind: JointType) {
         .iter()
         .map(|g| {
             line(
-                g.kind == JointType::Revolute,
+                g.kind == JointKind::Revolute,
                 g.axis.to_array(),
                 g.point.to_array(),
             )
@@ -61,7 +62,7 @@ fn recognises(object: &str, kind: JointType) {
     let rec: Vec<_> = rep
         .joints
         .iter()
-        .map(|j| line(j.kind == "revolute", j.axis, j.origin))
+        .map(|j| line(j.kind == JointKind::Revolute, j.axis, j.origin))
         .collect();
     let c = compare_joints(
         &truth,
@@ -83,7 +84,7 @@ fn recognises(object: &str, kind: JointType) {
         "{object}: axis error {:.2} deg",
         m.angle_error_deg
     );
-    if kind == JointType::Revolute {
+    if kind == JointKind::Revolute {
         let p = m.position_error.unwrap();
         assert!(
             p < 0.02,
@@ -99,10 +100,10 @@ fn recognises(object: &str, kind: JointType) {
 
 #[test]
 fn laptop_hinge_is_one_revolute_joint() {
-    recognises("laptop", JointType::Revolute);
+    recognises("laptop", JointKind::Revolute);
 }
 
 #[test]
 fn drawer_slide_is_one_prismatic_joint() {
-    recognises("drawer", JointType::Prismatic);
+    recognises("drawer", JointKind::Prismatic);
 }

@@ -147,7 +147,7 @@ fn a_slide_that_only_hides_a_face_is_folded_after_the_refit() {
     // What is left is the hinge, with the door's values.
     assert_eq!(
         t.model.screws.items[0].kind,
-        screwsplat_math::ScrewKind::Revolute
+        screwsplat_math::JointKind::Revolute
     );
     let swing = t.model.angles.angle(1, 0) - t.model.angles.angle(0, 0);
     assert!((swing - DOOR[1]).abs() < 0.05, "swing {swing}");

@@ -7,7 +7,7 @@ use glam::DVec3;
 use image::{GrayImage, Luma, Rgba, RgbaImage};
 use screwsplat_data::npy::{NpyArray, NpyWriteType, write_npy};
 use screwsplat_data::*;
-use screwsplat_math::{Camera, Intrinsics};
+use screwsplat_math::{Camera, Intrinsics, JointKind};
 use std::path::{Path, PathBuf};
 
 /// The shared sample datasets, or `None` (with a note) when absent.
@@ -95,7 +95,7 @@ pub fn small_dataset() -> Dataset {
         ground_truth: Some(GroundTruth {
             joints: vec![GtJoint {
                 name: "hinge".into(),
-                kind: JointType::Revolute,
+                kind: JointKind::Revolute,
                 axis: DVec3::new(0.0, 0.6, 0.8),
                 point: DVec3::new(0.1, -0.2, 0.3),
                 values: vec![-0.5, 0.7],

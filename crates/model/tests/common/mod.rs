@@ -4,7 +4,7 @@
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use screwsplat_math::{Screw, ScrewKind};
+use screwsplat_math::{JointKind, Screw};
 use screwsplat_model::{JointAngles, PartGaussians, ScrewPrimitive, Screws};
 
 pub fn rng(seed: u64) -> ChaCha8Rng {
@@ -48,7 +48,7 @@ pub fn gaussians(
 pub fn four_screws() -> Screws {
     let raw = |mut p: ScrewPrimitive, scale: f64, along: f64| {
         let d = DVec3::from_array(p.dir);
-        if p.kind == ScrewKind::Revolute {
+        if p.kind == JointKind::Revolute {
             p.point = (DVec3::from_array(p.point) + d * along).to_array();
         }
         p.dir = (d * scale).to_array();

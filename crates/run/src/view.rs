@@ -20,7 +20,7 @@
 //! same mask the meshing of the evaluation protocol uses; the raw fields of
 //! [`View`] keep the unmasked depth.
 
-use crate::error::{EvalError, Result};
+use crate::error::{Result, RunError};
 use crate::files::{encode_png, write_atomic};
 use crate::pose::{Selection, config_values, midpoint_values, posed_gaussians};
 use image::{GrayImage, ImageBuffer, Luma, Rgb, RgbImage};
@@ -187,7 +187,7 @@ impl View {
             ("segmentation", self.segmentation.len(), 1),
         ] {
             if len != n * per {
-                return Err(EvalError::Options(format!(
+                return Err(RunError::Options(format!(
                     "view {what} has {len} values, but a {}x{} view needs {}",
                     self.width,
                     self.height,
@@ -292,7 +292,7 @@ impl View {
     /// (which must exist) and says where they are.
     pub fn write_files(&self, dir: &Path, stem: &str) -> Result<ViewFiles> {
         if stem.is_empty() || stem.contains(['/', '\\']) {
-            return Err(EvalError::Options(format!(
+            return Err(RunError::Options(format!(
                 "file stem {stem:?} must be a non-empty name without path separators"
             )));
         }
@@ -313,14 +313,14 @@ impl View {
 /// Reads a depth file written by [`View::write_depth_f32`] for a
 /// `width x height` image; errors when its length does not match.
 pub fn read_depth_f32(path: &Path, width: u32, height: u32) -> Result<Vec<f32>> {
-    let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
+    let bytes = std::fs::read(path).map_err(|source| RunError::Io {
         path: path.to_path_buf(),
         action: "cannot read",
         source,
     })?;
     let expected = width as usize * height as usize * 4;
     if bytes.len() != expected {
-        return Err(EvalError::Format {
+        return Err(RunError::Format {
             path: path.to_path_buf(),
             message: format!(
                 "{} bytes, but a {width}x{height} f32 depth map has {expected}",

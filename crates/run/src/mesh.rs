@@ -14,7 +14,7 @@
 //!    empty pixels to a far depth likewise), and extract the surface by
 //!    marching cubes.
 
-use crate::error::{EvalError, Result};
+use crate::error::{Result, RunError};
 use crate::pose::{ACTIVE_GAMMA, BOUNDS_MIN_OPACITY, Selection, posed_gaussians, visible_centres};
 use crate::view::{MASK_ALPHA, WHITE, render_gaussians};
 use glam::DVec3;
@@ -45,7 +45,7 @@ impl Default for MeshOptions {
 impl MeshOptions {
     fn check(&self) -> Result<()> {
         if self.width < 8 || self.height < 8 || self.width > 8192 || self.height > 8192 {
-            return Err(EvalError::Options(format!(
+            return Err(RunError::Options(format!(
                 "mesh render size {}x{} is outside 8x8 .. 8192x8192",
                 self.width, self.height
             )));
@@ -71,11 +71,11 @@ pub struct PartMesh {
 /// module documentation; also returns the grid used.
 pub fn mesh_gaussians(g: &Gaussians, cameras: &[Camera], what: &str) -> Result<(Mesh, TsdfGrid)> {
     if cameras.is_empty() {
-        return Err(EvalError::Options("no camera to render depth from".into()));
+        return Err(RunError::Options("no camera to render depth from".into()));
     }
     let centres = visible_centres(g, BOUNDS_MIN_OPACITY);
     let Some((lo, hi)) = bounds_of(&centres) else {
-        return Err(EvalError::NothingToMesh {
+        return Err(RunError::NothingToMesh {
             what: what.to_string(),
         });
     };
@@ -149,7 +149,7 @@ pub fn mesh_parts(model: &Model, values: &[f64], opts: &MeshOptions) -> Result<V
         }
         match mesh_model(model, values, Selection::Part(p), opts) {
             Ok(m) => out.push(m),
-            Err(EvalError::NothingToMesh { .. }) => {}
+            Err(RunError::NothingToMesh { .. }) => {}
             Err(e) => return Err(e),
         }
     }

@@ -20,9 +20,9 @@
 //! f32, as in replication, so posing at a training configuration's angles
 //! reproduces what training rendered.
 
-use crate::error::{EvalError, Result};
+use crate::error::{Result, RunError};
 use glam::{DQuat, DVec3};
-use screwsplat_math::{Rigid, ScrewKind};
+use screwsplat_math::{JointKind, Rigid};
 use screwsplat_model::{JointAngles, Model, ReplicateOptions, replicate};
 use screwsplat_render::{Gaussians, Labels, sh_coeffs_for_degree};
 use serde::{Deserialize, Serialize};
@@ -68,7 +68,7 @@ pub fn check_model(model: &Model) -> Result<()> {
     g.validate()?;
     model.screws.validate()?;
     if g.n_parts != model.screws.len() + 1 {
-        return Err(EvalError::Model(format!(
+        return Err(RunError::Model(format!(
             "the Gaussians have {} parts but there are {} screws (expected {} parts)",
             g.n_parts,
             model.screws.len(),
@@ -76,14 +76,14 @@ pub fn check_model(model: &Model) -> Result<()> {
         )));
     }
     if g.n_parts > u16::MAX as usize {
-        return Err(EvalError::Model(format!(
+        return Err(RunError::Model(format!(
             "{} parts are too many to label",
             g.n_parts
         )));
     }
     model.angles.validate(&model.screws)?;
     if model.sh_degree > 3 || sh_coeffs_for_degree(model.sh_degree) > g.sh_coeffs {
-        return Err(EvalError::Model(format!(
+        return Err(RunError::Model(format!(
             "SH degree {} needs more than the {} stored coefficients",
             model.sh_degree, g.sh_coeffs
         )));
@@ -95,7 +95,7 @@ pub fn check_model(model: &Model) -> Result<()> {
 pub fn config_values(model: &Model, k: usize) -> Result<Vec<f64>> {
     let count = model.n_configs();
     if k >= count {
-        return Err(EvalError::ConfigIndex { index: k, count });
+        return Err(RunError::ConfigIndex { index: k, count });
     }
     Ok((0..model.screws.len())
         .map(|j| model.angles.angle(k, j))
@@ -113,13 +113,13 @@ pub fn midpoint_values(model: &Model, a: usize, b: usize) -> Result<Vec<f64>> {
 /// Checks that `values` holds one finite value per screw.
 pub fn check_values(model: &Model, values: &[f64]) -> Result<()> {
     if values.len() != model.screws.len() {
-        return Err(EvalError::ValueCount {
+        return Err(RunError::ValueCount {
             expected: model.screws.len(),
             got: values.len(),
         });
     }
     if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(EvalError::NonFiniteValue { index, value });
+        return Err(RunError::NonFiniteValue { index, value });
     }
     Ok(())
 }
@@ -181,8 +181,8 @@ fn part_motions(model: &Model, values: &[f64]) -> Vec<Motion> {
             let s = model.screws.screw(j);
             let m = s.exp(theta);
             match s.kind {
-                ScrewKind::Revolute => Motion::of(&m, DQuat::from_axis_angle(s.w, theta), true),
-                ScrewKind::Prismatic => Motion::of(&m, DQuat::IDENTITY, false),
+                JointKind::Revolute => Motion::of(&m, DQuat::from_axis_angle(s.w, theta), true),
+                JointKind::Prismatic => Motion::of(&m, DQuat::IDENTITY, false),
             }
         }))
         .collect()
@@ -226,7 +226,7 @@ pub fn posed_gaussians(model: &Model, values: &[f64], selection: Selection) -> R
         }
         Selection::Part(p) => {
             if p >= n_parts {
-                return Err(EvalError::PartIndex {
+                return Err(RunError::PartIndex {
                     part: p,
                     count: n_parts,
                 });

@@ -1,14 +1,14 @@
 //! Atomic file writes: a reader never sees half a file, and an interrupted
 //! write leaves the previous file (if any) in place.
 
-use crate::error::{EvalError, Result};
+use crate::error::{Result, RunError};
 use std::io::Write;
 use std::path::Path;
 
 /// Writes `bytes` to `path` through a temporary file in the same folder,
 /// synced and then renamed over `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |action, source| EvalError::Io {
+    let io = |action, source| RunError::Io {
         path: path.to_path_buf(),
         action,
         source,
@@ -52,7 +52,7 @@ where
 {
     let mut out = std::io::Cursor::new(Vec::new());
     img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|e| EvalError::Format {
+        .map_err(|e| RunError::Format {
             path: path.to_path_buf(),
             message: format!("cannot encode PNG: {e}"),
         })?;

@@ -1,0 +1,259 @@
+//! `report.json`: the recovered joints and the facts of a run, written by
+//! the fit and read by every command after it.
+//!
+//! Reading is lenient where the metrics and tools do not need a field:
+//! a report of an older version, or one written by hand with only the
+//! joints, still reads, and unknown fields are ignored, so readers keep
+//! working when the report grows.
+
+use crate::error::{Result, RunError};
+use crate::paths::RunPaths;
+use glam::DVec3;
+use screwsplat_math::JointKind;
+use screwsplat_model::{Model, load_model};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Format tag of `report.json`.
+pub const REPORT_FORMAT: &str = "screwsplat-report/1";
+
+/// One recovered joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JointReport {
+    /// Revolute or prismatic.
+    #[serde(rename = "type")]
+    pub kind: JointKind,
+    /// Unit axis direction (its sign is arbitrary; angles flip with it).
+    pub axis: [f64; 3],
+    /// A point on the axis; for revolute joints the one nearest the object
+    /// centre.
+    pub origin: [f64; 3],
+    /// Joint value per configuration, in the dataset's configuration order
+    /// (radians or scene units), relative to the model's reference
+    /// configuration.
+    pub angles: Vec<f64>,
+    /// Minimum and maximum over the configurations.
+    #[serde(default)]
+    pub limits: [f64; 2],
+    /// Screw confidence gamma.
+    #[serde(default)]
+    pub confidence: f32,
+    /// Index of the screw in the model; the joint moves part `screw + 1`.
+    pub screw: usize,
+    /// Gaussians whose most probable part is this joint's part.
+    #[serde(default)]
+    pub gaussians: usize,
+    /// How clearly the images need this joint: the relative rise of the
+    /// image loss when its screw was folded away in the cheapest way at the
+    /// pruning step (`None` when folding did not run).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fold_cost: Option<f64>,
+    /// Whether that evidence is weak: the joint may be an artefact of the
+    /// fit.
+    #[serde(default)]
+    pub weak: bool,
+}
+
+/// The report of a fit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// [`REPORT_FORMAT`].
+    #[serde(default)]
+    pub format: String,
+    /// Recovered joints, most confident first.
+    pub joints: Vec<JointReport>,
+    /// Configuration names in dataset order.
+    #[serde(default)]
+    pub configurations: Vec<String>,
+    /// Steps run (0 where the report does not say).
+    #[serde(default)]
+    pub iterations: u64,
+    /// Wall-clock seconds of the fit (summed over the legs of a resumed
+    /// run; 0 where the report does not say).
+    #[serde(default)]
+    pub seconds: f64,
+    /// Peak resident memory of the process in MiB (0 where unknown).
+    #[serde(default)]
+    pub peak_memory_mib: f64,
+    /// Mean loss over the last logged window.
+    #[serde(default)]
+    pub final_loss: f32,
+    /// Mean PSNR (dB) over all training images rendered by the final model.
+    #[serde(default)]
+    pub train_psnr: f64,
+    /// Part-aware Gaussians in the final model.
+    #[serde(default)]
+    pub gaussians: usize,
+    /// Gaussians whose most probable part is the static base.
+    #[serde(default)]
+    pub base_gaussians: usize,
+    /// Steps per second measured in each phase of the schedule.
+    #[serde(default)]
+    pub steps_per_second: BTreeMap<String, f64>,
+    /// Worker threads used.
+    #[serde(default)]
+    pub threads: usize,
+    /// The dataset that was fitted.
+    #[serde(default)]
+    pub dataset: String,
+    /// Anything else (configuration, preset).
+    #[serde(default)]
+    pub extra: serde_json::Value,
+}
+
+/// Reads a `report.json`.
+pub fn read_report(path: &Path) -> Result<RunReport> {
+    let bytes = std::fs::read(path).map_err(|source| RunError::Io {
+        path: path.to_path_buf(),
+        action: "cannot read the run report",
+        source,
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| RunError::Format {
+        path: path.to_path_buf(),
+        message: format!("not a run report: {e}"),
+    })
+}
+
+/// Loads a run's model and report, checking that they belong together.
+pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
+    let p = RunPaths::new(run);
+    let model = load_model(&p.model)
+        .map_err(|e| RunError::Model(format!("cannot load {}: {e}", p.model.display())))?
+        .0;
+    let report = read_report(&p.report)?;
+    for j in &report.joints {
+        if j.screw >= model.screws.len() {
+            return Err(RunError::Format {
+                path: p.report.clone(),
+                message: format!(
+                    "names screw {} but the model has {}",
+                    j.screw,
+                    model.screws.len()
+                ),
+            });
+        }
+    }
+    Ok((model, report))
+}
+
+/// Opacity-weighted centre of the model's Gaussians (the origin when every
+/// opacity is zero): the reference point for revolute axis origins.
+pub fn object_center(model: &Model) -> DVec3 {
+    let g = &model.gaussians;
+    let (mut sum, mut wsum) = (DVec3::ZERO, 0.0);
+    for (i, m) in g.means.iter().enumerate().take(g.opacity_logits.len()) {
+        let w = g.opacity(i) as f64;
+        sum += w * DVec3::from_array(m.map(f64::from));
+        wsum += w;
+    }
+    if wsum > 0.0 { sum / wsum } else { DVec3::ZERO }
+}
+
+/// The joints of the screws whose confidence exceeds `min_confidence`,
+/// most confident first, with the axis origin of revolute joints the point
+/// nearest [`object_center`] (prismatic joints get the centre itself); no
+/// fold cost is known from the model alone.
+pub fn joints(model: &Model, min_confidence: f32) -> Vec<JointReport> {
+    let center = object_center(model);
+    let mut counts = vec![0usize; model.screws.len() + 1];
+    for i in 0..model.gaussians.len() {
+        counts[model.dominant_part(i)] += 1;
+    }
+    let n_screws = model.screws.len().min(model.angles.n_screws());
+    let mut out: Vec<JointReport> = (0..n_screws)
+        .filter(|&j| model.screws.gamma(j) > min_confidence)
+        .map(|j| {
+            let s = model.screws.screw(j);
+            let angles: Vec<f64> = (0..model.n_configs())
+                .map(|k| model.angles.angle(k, j))
+                .collect();
+            let lo = angles.iter().cloned().fold(f64::MAX, f64::min);
+            let hi = angles.iter().cloned().fold(f64::MIN, f64::max);
+            let origin = match s.kind {
+                JointKind::Revolute => s.point_nearest(center),
+                JointKind::Prismatic => center,
+            };
+            JointReport {
+                kind: s.kind,
+                axis: s.direction().to_array(),
+                origin: origin.to_array(),
+                angles,
+                limits: [lo, hi],
+                confidence: model.screws.gamma(j),
+                screw: j,
+                gaussians: counts[j + 1],
+                fold_cost: None,
+                weak: false,
+            }
+        })
+        .collect();
+    out.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_the_fields_it_needs_and_ignores_the_rest() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("report.json");
+        std::fs::write(
+            &p,
+            r#"{"format": "screwsplat-report/1", "seconds": 12.5, "peak_memory_mib": 300,
+                "threads": 2, "unknown": 1, "joints": [{"type": "prismatic", "axis": [1, 0, 0],
+                "origin": [0, 0, 0], "angles": [0, 0.1], "limits": [0, 0.1],
+                "confidence": 0.9, "screw": 3, "gaussians": 10}]}"#,
+        )
+        .unwrap();
+        let r = read_report(&p).unwrap();
+        assert_eq!(r.seconds, 12.5);
+        assert_eq!(r.peak_memory_mib, 300.0);
+        assert_eq!(r.iterations, 0);
+        assert_eq!(r.joints[0].kind, JointKind::Prismatic);
+        assert_eq!(r.joints[0].screw, 3);
+        std::fs::write(&p, r#"{"joints": [{"type": "helical"}]}"#).unwrap();
+        let e = read_report(&p).unwrap_err().to_string();
+        assert!(e.contains("not a run report"), "{e}");
+        let e = read_report(&dir.path().join("none.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot read the run report"), "{e}");
+    }
+
+    #[test]
+    fn a_written_report_reads_back_as_it_was() {
+        let r = RunReport {
+            format: REPORT_FORMAT.into(),
+            joints: vec![JointReport {
+                kind: JointKind::Revolute,
+                axis: [0.0, 0.0, 1.0],
+                origin: [0.1, 0.0, 0.0],
+                angles: vec![0.0, 1.0],
+                limits: [0.0, 1.0],
+                confidence: 0.9,
+                screw: 1,
+                gaussians: 10,
+                fold_cost: Some(0.7),
+                weak: false,
+            }],
+            configurations: vec!["0".into(), "1".into()],
+            iterations: 100,
+            seconds: 2.0,
+            peak_memory_mib: 50.0,
+            final_loss: 0.01,
+            train_psnr: 30.0,
+            gaussians: 20,
+            base_gaussians: 10,
+            steps_per_second: BTreeMap::new(),
+            threads: 2,
+            dataset: "d".into(),
+            extra: serde_json::json!({"a": 1}),
+        };
+        let text = serde_json::to_string(&r).unwrap();
+        assert!(text.contains("\"type\":\"revolute\""), "{text}");
+        assert_eq!(serde_json::from_str::<RunReport>(&text).unwrap(), r);
+    }
+}
