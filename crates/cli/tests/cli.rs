@@ -52,15 +52,19 @@ fn synth_builtins() {
 }
 
 #[test]
+#[cfg_attr(
+    shared_missing,
+    ignore = "needs the sample data in ../shared beside the repository"
+)]
 fn synth_partnet_storage() {
     let urdf = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../../shared/partnet-mobility/storage-40147/mobility.urdf"
     );
-    if !Path::new(urdf).exists() {
-        eprintln!("skipping: {urdf} not found");
-        return;
-    }
+    assert!(
+        Path::new(urdf).exists(),
+        "this test needs {urdf}, which is missing"
+    );
     synth_and_info(urdf, 2, &["revolute", "prismatic"]);
 }
 

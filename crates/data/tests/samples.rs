@@ -13,10 +13,12 @@ fn official(root: &Path) -> Dataset {
 }
 
 #[test]
+#[cfg_attr(
+    shared_missing,
+    ignore = "needs the sample data in ../shared beside the repository"
+)]
 fn reads_the_official_sample() {
-    let Some(root) = shared_datasets("reads_the_official_sample") else {
-        return;
-    };
+    let root = shared_datasets("reads_the_official_sample");
     let ds = official(&root);
     assert_eq!(ds.format, Format::Official);
     assert_eq!(ds.configurations.len(), 5);
@@ -121,10 +123,12 @@ fn reads_the_official_sample() {
 /// per pixel lies on (or, hidden, behind) the rendered depth. With pixel
 /// centres at integers instead, under 5 % of those samples are within 2 mm.
 #[test]
+#[cfg_attr(
+    shared_missing,
+    ignore = "needs the sample data in ../shared beside the repository"
+)]
 fn official_sample_projects_consistently() {
-    let Some(root) = shared_datasets("official_sample_projects_consistently") else {
-        return;
-    };
+    let root = shared_datasets("official_sample_projects_consistently");
     let ds = official(&root);
     let gt = ds.ground_truth.as_ref().unwrap();
     let whole = gt
@@ -205,10 +209,12 @@ fn official_sample_projects_consistently() {
 }
 
 #[test]
+#[cfg_attr(
+    shared_missing,
+    ignore = "needs the sample data in ../shared beside the repository"
+)]
 fn reads_the_paris_sample_with_the_official_cameras() {
-    let Some(root) = shared_datasets("reads_the_paris_sample_with_the_official_cameras") else {
-        return;
-    };
+    let root = shared_datasets("reads_the_paris_sample_with_the_official_cameras");
     let ds = read_dataset(&root.join("laptop-10040-paris-160x120")).expect("PARIS sample reads");
     assert_eq!(ds.format, Format::Paris);
     let names: Vec<&str> = ds.configurations.iter().map(|c| c.name.as_str()).collect();
@@ -249,10 +255,12 @@ fn reads_the_paris_sample_with_the_official_cameras() {
 }
 
 #[test]
+#[cfg_attr(
+    shared_missing,
+    ignore = "needs the sample data in ../shared beside the repository"
+)]
 fn single_configurations_of_the_sample_read_alone() {
-    let Some(root) = shared_datasets("single_configurations_of_the_sample_read_alone") else {
-        return;
-    };
+    let root = shared_datasets("single_configurations_of_the_sample_read_alone");
     let folder = root.join("laptop-10040-blender-160x120/train/2");
     let ds = read_dataset(&folder).expect("one configuration reads");
     assert_eq!(ds.configurations.len(), 1);

@@ -362,14 +362,17 @@ mod tests {
         "/../../../shared/partnet-mobility"
     );
 
-    /// The real object `name`, or `None` (with a message) when the shared
-    /// data is not beside the repository.
-    fn partnet(name: &str) -> Option<ArticulatedObject> {
+    /// The real object `name` from the shared data beside the repository.
+    /// The tests that call this are ignored where `../shared` was absent
+    /// at build time; one that runs without it
+    /// (`SCREWSPLAT_REQUIRE_SHARED=1`) fails saying what is missing.
+    fn partnet(name: &str) -> ArticulatedObject {
         let path = Path::new(PARTNET).join(name).join("mobility.urdf");
-        if !path.is_file() {
-            eprintln!("skipping: {} not found", path.display());
-            return None;
-        }
+        assert!(
+            path.is_file(),
+            "this test needs {}, which is missing",
+            path.display()
+        );
         let start = Instant::now();
         let obj = load_urdf(&path).unwrap();
         let elapsed = start.elapsed();
@@ -385,7 +388,7 @@ mod tests {
             obj.links.len(),
             textures.len(),
         );
-        Some(obj)
+        obj
     }
 
     fn kinds(obj: &ArticulatedObject) -> Vec<UrdfJointType> {
@@ -418,10 +421,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        shared_missing,
+        ignore = "needs the sample data in ../shared beside the repository"
+    )]
     fn laptop_revolute_joint_in_world() {
-        let Some(obj) = partnet("laptop-10040") else {
-            return;
-        };
+        let obj = partnet("laptop-10040");
         assert_eq!(obj.name, "laptop-10040");
         assert_eq!(kinds(&obj), [UrdfJointType::Revolute]);
         assert_eq!(obj.part_count(), 2);
@@ -463,10 +468,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        shared_missing,
+        ignore = "needs the sample data in ../shared beside the repository"
+    )]
     fn laptop_bounds_match_blender_ground_truth() {
-        let Some(mut obj) = partnet("laptop-10040") else {
-            return;
-        };
+        let mut obj = partnet("laptop-10040");
         // Scale 0.25 and the bounding box at the first training configuration
         // (lid closed) of the Blender renders of this object.
         obj.placement.scale = 0.25;
@@ -480,10 +487,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        shared_missing,
+        ignore = "needs the sample data in ../shared beside the repository"
+    )]
     fn drawer_prismatic_joint_translates_its_part() {
-        let Some(obj) = partnet("drawer-20279") else {
-            return;
-        };
+        let obj = partnet("drawer-20279");
         assert_eq!(obj.name, "drawer-20279");
         assert_eq!(kinds(&obj), [UrdfJointType::Prismatic]);
         assert_eq!(obj.joints.len(), 2);
@@ -504,10 +513,12 @@ mod tests {
     }
 
     #[test]
+    #[cfg_attr(
+        shared_missing,
+        ignore = "needs the sample data in ../shared beside the repository"
+    )]
     fn storage_has_a_door_and_a_drawer() {
-        let Some(obj) = partnet("storage-40147") else {
-            return;
-        };
+        let obj = partnet("storage-40147");
         assert_eq!(
             kinds(&obj),
             [UrdfJointType::Revolute, UrdfJointType::Prismatic]

@@ -133,15 +133,19 @@ fn storage3_round_trip_and_projection() {
 }
 
 #[test]
+#[cfg_attr(
+    shared_missing,
+    ignore = "needs the sample data in ../shared beside the repository"
+)]
 fn partnet_storage_round_trip_and_projection() {
     let urdf = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../../shared/partnet-mobility/storage-40147/mobility.urdf"
     );
-    if !std::path::Path::new(urdf).exists() {
-        eprintln!("skipping: {urdf} not found");
-        return;
-    }
+    assert!(
+        std::path::Path::new(urdf).exists(),
+        "this test needs {urdf}, which is missing"
+    );
     let (ds, _dir) = make(urdf, &small(2));
     let gt = ds.ground_truth.as_ref().unwrap();
     assert_eq!(gt.joints.len(), 2);

@@ -10,18 +10,20 @@ use screwsplat_data::*;
 use screwsplat_math::{Camera, Intrinsics, JointKind};
 use std::path::{Path, PathBuf};
 
-/// The shared sample datasets, or `None` (with a note) when absent.
-pub fn shared_datasets(test: &str) -> Option<PathBuf> {
+/// The shared sample datasets. The tests that call this are ignored where
+/// `../shared` was absent at build time; a test that runs without them
+/// (`SCREWSPLAT_REQUIRE_SHARED=1`) fails saying what is missing.
+pub fn shared_datasets(test: &str) -> PathBuf {
     let p = PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../../shared/datasets"
     ));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        println!("skipping {test}: the shared sample datasets are not at ../shared/datasets");
-        None
-    }
+    assert!(
+        p.is_dir(),
+        "{test} needs the shared sample datasets at {}, which are missing",
+        p.display()
+    );
+    p
 }
 
 pub const W: u32 = 8;
