@@ -80,6 +80,12 @@ impl From<screwsplat_model::ModelError> for EvalError {
     }
 }
 
+impl From<screwsplat_files::WriteError> for EvalError {
+    fn from(e: screwsplat_files::WriteError) -> Self {
+        Self::Run(e.into())
+    }
+}
+
 impl From<screwsplat_render::RenderError> for EvalError {
     fn from(e: screwsplat_render::RenderError) -> Self {
         Self::Run(e.into())

@@ -63,6 +63,12 @@ impl From<screwsplat_model::ModelError> for ExportError {
     }
 }
 
+impl From<screwsplat_files::WriteError> for ExportError {
+    fn from(e: screwsplat_files::WriteError) -> Self {
+        Self::Run(e.into())
+    }
+}
+
 impl From<screwsplat_geometry::GeometryError> for ExportError {
     fn from(e: screwsplat_geometry::GeometryError) -> Self {
         Self::Run(screwsplat_run::RunError::Geometry(e))

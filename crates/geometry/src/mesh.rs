@@ -9,10 +9,7 @@
 
 use crate::error::{GeometryError, Result};
 use glam::DVec3;
-use std::fs::File;
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 /// An indexed triangle mesh.
 ///
@@ -336,71 +333,14 @@ fn parse_count(s: &str) -> std::result::Result<usize, String> {
         .map_err(|_| format!("element count '{s}' is not a number"))
 }
 
-/// Writes `bytes` to a temporary sibling of `path`, syncs it and renames it
-/// over `path`.
+/// Writes `bytes` to `path` atomically and durably
+/// ([`screwsplat_files::write_atomic`]).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = temp_path(path)?;
-    let written = (|| {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    })();
-    if let Err(source) = written {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(GeometryError::Io {
-            path: tmp,
-            action: "cannot write",
-            source,
-        });
-    }
-    if let Err(source) = std::fs::rename(&tmp, path) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(GeometryError::Io {
-            path: path.to_path_buf(),
-            action: "cannot rename the temporary file over",
-            source,
-        });
-    }
-    sync_parent(path);
-    Ok(())
-}
-
-/// `<path>.tmp-<pid>-<n>`: beside the target so the rename stays on one
-/// file system, and unique per process and call so concurrent writers do
-/// not collide.
-fn temp_path(path: &Path) -> Result<PathBuf> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let Some(name) = path.file_name() else {
-        return Err(GeometryError::Io {
-            path: path.to_path_buf(),
-            action: "cannot write",
-            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"),
-        });
-    };
-    let mut name = name.to_os_string();
-    name.push(format!(
-        ".tmp-{}-{}",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    Ok(path.with_file_name(name))
-}
-
-/// Makes the rename durable; best effort, since not every platform lets a
-/// directory be opened and synced.
-fn sync_parent(path: &Path) {
-    #[cfg(unix)]
-    {
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        if let Ok(d) = File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = path;
+    screwsplat_files::write_atomic(path, bytes).map_err(|e| GeometryError::Io {
+        path: e.path,
+        action: e.action,
+        source: e.source,
+    })
 }
 
 #[cfg(test)]

@@ -14,9 +14,8 @@ use crate::error::ModelError;
 use crate::model::Model;
 use crate::params::{JointAngles, PartGaussians, Screws};
 use serde::{Deserialize, Serialize};
-use std::fs::File;
 use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The first 16 bytes of every model file.
 pub const MODEL_MAGIC: &[u8; 16] = b"SCREWSPLAT-MODEL";
@@ -164,9 +163,8 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// Writes `model` and `extra` (any JSON: configuration names, training step,
 /// RNG state...) to `path`.
 ///
-/// The write is atomic: the file goes to `<path>.tmp-<pid>`, is synced and
-/// then renamed over `path`, so a reader (or a crash) sees either the old
-/// file or the whole new one. A model that fails its consistency checks is
+/// The write is atomic ([`screwsplat_files::write_atomic_with`]): a reader
+/// (or a crash) sees either the old file or the whole new one. A model that fails its consistency checks is
 /// not written, since it could not be loaded.
 ///
 /// # Layout
@@ -221,45 +219,32 @@ pub fn save_model(path: &Path, model: &Model, extra: &serde_json::Value) -> Resu
     };
     let json = serde_json::to_vec_pretty(&header)
         .map_err(|e| format_error(path, format!("cannot encode the header: {e}")))?;
-    let Some(name) = path.file_name() else {
+    if path.file_name().is_none() {
         return Err(format_error(path, "not a file path"));
-    };
-    let tmp = temp_path(path, name);
-
-    let written = write_file(&tmp, &json, model);
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_error(&tmp, "cannot write", &e));
     }
-    if let Err(e) = std::fs::rename(&tmp, path) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(io_error(path, "cannot rename the temporary file over", &e));
-    }
-    sync_parent(path);
-    Ok(())
+    screwsplat_files::write_atomic_with(path, |w| write_contents(w, &json, model))
+        .map_err(|e| io_error(&e.path, e.action, &e.source))
 }
 
-fn write_file(tmp: &Path, json: &[u8], model: &Model) -> io::Result<()> {
+fn write_contents(f: &mut impl Write, json: &[u8], model: &Model) -> io::Result<()> {
     let g = &model.gaussians;
-    let mut f = File::create(tmp)?;
     f.write_all(MODEL_MAGIC)?;
     f.write_all(&MODEL_FORMAT_VERSION.to_le_bytes())?;
     f.write_all(&(json.len() as u64).to_le_bytes())?;
     f.write_all(json)?;
-    write_f32s(&mut f, g.means.as_flattened())?;
-    write_f32s(&mut f, g.quats.as_flattened())?;
-    write_f32s(&mut f, g.log_scales.as_flattened())?;
-    write_f32s(&mut f, &g.opacity_logits)?;
-    write_f32s(&mut f, &g.sh)?;
-    write_f32s(&mut f, &g.part_logits)?;
+    write_f32s(f, g.means.as_flattened())?;
+    write_f32s(f, g.quats.as_flattened())?;
+    write_f32s(f, g.log_scales.as_flattened())?;
+    write_f32s(f, &g.opacity_logits)?;
+    write_f32s(f, &g.sh)?;
+    write_f32s(f, &g.part_logits)?;
     let mut axes = Vec::with_capacity(model.screws.len() * 48);
     for s in &model.screws.items {
         for x in s.dir.iter().chain(&s.point) {
             axes.extend_from_slice(&x.to_le_bytes());
         }
     }
-    f.write_all(&axes)?;
-    f.sync_all()
+    f.write_all(&axes)
 }
 
 /// Writes in 64 KiB batches: one `write` per value would dominate.
@@ -273,23 +258,6 @@ fn write_f32s(w: &mut impl Write, xs: &[f32]) -> io::Result<()> {
         w.write_all(&buf)?;
     }
     Ok(())
-}
-
-/// Makes the rename durable; best effort, as not every platform or file
-/// system lets a directory be opened and synced.
-fn sync_parent(path: &Path) {
-    #[cfg(unix)]
-    {
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        if let Ok(d) = File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = path;
 }
 
 /// Reads a model written by [`save_model`] and the `extra` JSON stored with
@@ -523,14 +491,6 @@ fn read_prefix(path: &Path, bytes: &[u8]) -> Result<(u32, usize), ModelError> {
     Ok((version, len))
 }
 
-/// `<path>.tmp-<pid>`: beside the target, so the rename stays on one file
-/// system, and per process, so concurrent writers do not collide.
-fn temp_path(path: &Path, file_name: &std::ffi::OsStr) -> PathBuf {
-    let mut name = file_name.to_os_string();
-    name.push(format!(".tmp-{}", std::process::id()));
-    path.with_file_name(name)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -593,7 +553,7 @@ mod tests {
         (f, d)
     }
 
-    fn saved(dir: &tempfile::TempDir) -> (PathBuf, Model) {
+    fn saved(dir: &tempfile::TempDir) -> (std::path::PathBuf, Model) {
         let path = dir.path().join("model.ssm");
         let m = sample_model();
         save_model(&path, &m, &serde_json::Value::Null).unwrap();
@@ -674,7 +634,6 @@ mod tests {
             .map(|e| e.unwrap().file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("model.ssm")]);
-        assert!(!temp_path(&path, path.file_name().unwrap()).exists());
         assert_eq!(load_model(&path).unwrap().0, small);
     }
 
@@ -686,7 +645,8 @@ mod tests {
         m.gaussians.sh[100] = f32::NAN;
         let e = save_model(&path, &m, &serde_json::Value::Null).unwrap_err();
         assert!(matches!(e, ModelError::InvalidModel { .. }), "{e}");
-        assert!(!path.exists() && !temp_path(&path, path.file_name().unwrap()).exists());
+        assert!(!path.exists());
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
         let e = save_model(dir.path(), &sample_model(), &serde_json::Value::Null).unwrap_err();
         assert!(matches!(e, ModelError::Io { .. }), "{e}");
     }

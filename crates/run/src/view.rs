@@ -263,12 +263,15 @@ impl View {
 
     /// Writes the colour as an 8-bit RGB PNG.
     pub fn write_rgb_png(&self, path: &Path) -> Result<()> {
-        write_atomic(path, &encode_png(&self.rgb_image()?, path)?)
+        Ok(write_atomic(path, &encode_png(&self.rgb_image()?, path)?)?)
     }
 
     /// Writes the masked depth as a 16-bit PNG in millimetres.
     pub fn write_depth_png(&self, path: &Path) -> Result<()> {
-        write_atomic(path, &encode_png(&self.depth_mm_image()?, path)?)
+        Ok(write_atomic(
+            path,
+            &encode_png(&self.depth_mm_image()?, path)?,
+        )?)
     }
 
     /// Writes the masked depth as raw little-endian f32 (see the module
@@ -280,12 +283,15 @@ impl View {
             .iter()
             .flat_map(|d| d.to_le_bytes())
             .collect();
-        write_atomic(path, &bytes)
+        Ok(write_atomic(path, &bytes)?)
     }
 
     /// Writes the part-coloured segmentation as an RGB PNG.
     pub fn write_segmentation_png(&self, path: &Path) -> Result<()> {
-        write_atomic(path, &encode_png(&self.segmentation_image()?, path)?)
+        Ok(write_atomic(
+            path,
+            &encode_png(&self.segmentation_image()?, path)?,
+        )?)
     }
 
     /// Writes the four files of the module documentation into `dir`

@@ -1025,11 +1025,8 @@ pub fn save_state(
         .max_radii()
         .iter()
         .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp-{}", std::process::id()));
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, &out)?;
-    std::fs::rename(&tmp, path)?;
+    screwsplat_files::write_atomic(path, &out)
+        .map_err(|e| std::io::Error::new(e.source.kind(), e))?;
     Ok(())
 }
 

@@ -150,23 +150,8 @@ impl TrainLog {
                 kept += 1;
             }
         }
-        let Some(name) = path.file_name() else {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidInput,
-                "not a file path",
-            ));
-        };
-        let mut tmp_name = name.to_os_string();
-        tmp_name.push(format!(".tmp-{}", std::process::id()));
-        let tmp = path.with_file_name(tmp_name);
-        let written = File::create(&tmp).and_then(|mut f| {
-            f.write_all(&out)?;
-            f.sync_all()
-        });
-        if let Err(e) = written.and_then(|()| std::fs::rename(&tmp, path)) {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e);
-        }
+        screwsplat_files::write_atomic(path, &out)
+            .map_err(|e| io::Error::new(e.source.kind(), e))?;
         Ok(kept)
     }
 }

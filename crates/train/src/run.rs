@@ -41,10 +41,10 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
     TrainError::Io(format!("{}: {e}", path.display()))
 }
 
-/// Writes `bytes` to `path` atomically and synced
-/// ([`screwsplat_run::write_atomic`]).
+/// Writes `bytes` to `path` atomically and durably
+/// ([`screwsplat_files::write_atomic`]).
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
-    screwsplat_run::write_atomic(path, bytes).map_err(|e| TrainError::Io(e.to_string()))
+    screwsplat_files::write_atomic(path, bytes).map_err(|e| TrainError::Io(e.to_string()))
 }
 
 /// The independent starts of a fit and the one that went on.
