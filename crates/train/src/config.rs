@@ -204,48 +204,17 @@ pub struct TrainConfig {
 }
 
 impl Default for TrainConfig {
+    /// The command line's defaults: the `#[arg]` attributes above are the
+    /// one place where they are written.
     fn default() -> Self {
-        Self {
-            preset: Preset::Fast,
-            iterations: None,
-            seed: 0,
-            beta: 0.002,
-            lambda_dssim: 0.2,
-            spawn: None,
-            init_gaussians: 10_000,
-            init_extent: 0.5,
-            revolute_screws: 8,
-            prismatic_screws: 8,
-            sh_degree: 3,
-            sh_every: 1000,
-            densify_from: 500,
-            densify_until: 15_000,
-            densify_every: 100,
-            opacity_reset_every: 3000,
-            grad_threshold: 0.0006,
-            scene_extent: 2.0,
-            reinit_at: vec![1500, 4500, 7500, 10500],
-            screw_prune_at: 20_001,
-            min_confidence: 0.1,
-            min_range_revolute: 0.1,
-            min_range_prismatic: 0.03,
-            fold_tolerance: 0.15,
-            fold_views: 12,
-            starts: DEFAULT_STARTS,
-            select_at: 15_000,
-            motion_lr_scale: None,
-            angle_lr_scale: None,
-            joint_refine: true,
-            split_parts: true,
-            retype_slides: true,
-            split_gain: 0.05,
-            refit_steps: 300,
-            refine_lr_start: 1.0,
-            refine_lr_end: 0.01,
-            angle_map: AngleMap::Linear,
-            checkpoint_every: 500,
-            log_every: 50,
+        #[derive(clap::Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            config: TrainConfig,
         }
+        <Defaults as clap::Parser>::try_parse_from(["fit"])
+            .expect("the defaults of the command line parse")
+            .config
     }
 }
 
@@ -442,6 +411,35 @@ impl TrainConfig {
 
 #[cfg(test)]
 mod tests {
+    /// The defaults come from the command line's attributes alone; these
+    /// are the official code's numbers and ours.
+    #[test]
+    fn the_defaults_are_the_official_schedule() {
+        let c = super::TrainConfig::default();
+        assert_eq!(c.preset, super::Preset::Fast);
+        assert_eq!((c.iterations, c.seed), (None, 0));
+        assert_eq!((c.beta, c.lambda_dssim), (0.002, 0.2));
+        assert_eq!((c.init_gaussians, c.init_extent), (10_000, 0.5));
+        assert_eq!(
+            (c.revolute_screws, c.prismatic_screws, c.sh_degree),
+            (8, 8, 3)
+        );
+        assert_eq!(
+            (
+                c.densify_from,
+                c.densify_until,
+                c.densify_every,
+                c.opacity_reset_every
+            ),
+            (500, 15_000, 100, 3000)
+        );
+        assert_eq!(c.reinit_at, vec![1500, 4500, 7500, 10500]);
+        assert_eq!((c.screw_prune_at, c.min_confidence), (20_001, 0.1));
+        assert_eq!((c.starts, c.select_at), (super::DEFAULT_STARTS, 15_000));
+        assert!(c.joint_refine && c.split_parts && c.retype_slides);
+        assert_eq!((c.checkpoint_every, c.log_every), (500, 50));
+    }
+
     use super::*;
 
     #[test]
