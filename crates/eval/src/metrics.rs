@@ -94,7 +94,7 @@ use std::path::Path;
 pub const METRICS_FORMAT: &str = "screwsplat-metrics/1";
 
 /// PSNR given to a view whose render equals its target (dB).
-pub const PSNR_CAP_DB: f64 = 120.0;
+pub use screwsplat_render::PSNR_CAP_DB;
 
 /// Factor from scene units squared to the Chamfer columns of the paper's
 /// tables.
@@ -393,29 +393,12 @@ pub fn chamfer_distance(mesh_points: &[[f32; 3]], truth: &[DVec3]) -> Result<f64
     Ok(chamfer(mesh_points, truth)?.total())
 }
 
-/// PSNR (dB) of `render` against `target`, both `[0, 1]` values of the
-/// same length, with the MSE floored so identical images give
-/// [`PSNR_CAP_DB`]; the render is clamped to `[0, 1]` first.
+/// PSNR (dB) of `render` against `target` ([`screwsplat_render::psnr`]),
+/// the render clamped to `[0, 1]` first as a saved image would be.
 pub fn psnr_capped(render: &[f32], target: &[f32]) -> Result<f64> {
-    if render.len() != target.len() || render.is_empty() {
-        return Err(EvalError::Options(format!(
-            "PSNR needs two non-empty images of one size, got {} and {} values",
-            render.len(),
-            target.len()
-        )));
-    }
-    let mut sum = 0.0f64;
-    for (i, (&a, &b)) in render.iter().zip(target).enumerate() {
-        if !(a.is_finite() && b.is_finite()) {
-            return Err(EvalError::Options(format!(
-                "PSNR input has a non-finite value at index {i}"
-            )));
-        }
-        let d = a.clamp(0.0, 1.0) as f64 - b as f64;
-        sum += d * d;
-    }
-    let mse = sum / render.len() as f64;
-    Ok(-10.0 * mse.max(1e-12).log10())
+    let clamped: Vec<f32> = render.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+    screwsplat_render::psnr(&clamped, target)
+        .map_err(|e| EvalError::Options(format!("PSNR needs two finite images of one size: {e}")))
 }
 
 /// The image of a frame composited over white, `[y][x][channel]` in

@@ -92,7 +92,7 @@ pub use config::RasterConfig;
 pub use cpu::{CpuBackend, CpuState};
 pub use error::RenderError;
 pub use gaussians::{Gaussians, Gradients, Labels, sh_coeffs_for_degree};
-pub use loss::{SsimTarget, loss_and_grad, psnr, ssim, ssim_to};
+pub use loss::{PSNR_CAP_DB, PSNR_MSE_FLOOR, SsimTarget, loss_and_grad, psnr, ssim, ssim_to};
 
 /// Side of the square screen tiles, in pixels.
 pub const TILE_SIZE: usize = raster::TILE;

@@ -496,8 +496,17 @@ pub fn ssim_to(a: &[f32], target: &SsimTarget) -> Result<f32, RenderError> {
     Ok((total / (3 * w * h) as f64) as f32)
 }
 
+/// PSNR given to an image that equals its target (dB): the MSE is floored
+/// at [`PSNR_MSE_FLOOR`], which keeps means over views finite.
+pub const PSNR_CAP_DB: f64 = 120.0;
+
+/// The smallest MSE [`psnr`] uses.
+pub const PSNR_MSE_FLOOR: f64 = 1e-12;
+
 /// Peak signal-to-noise ratio in dB for values in `[0, 1]`:
-/// `10 log10(1 / MSE)`; infinite for identical images.
+/// `10 log10(1 / MSE)`, with the MSE (the differences taken in f64)
+/// floored so that identical images give [`PSNR_CAP_DB`]. The one PSNR of
+/// training logs, reports and metrics.
 pub fn psnr(a: &[f32], b: &[f32]) -> Result<f64, RenderError> {
     if a.len() != b.len() || a.is_empty() {
         return Err(RenderError::ImageSize {
@@ -521,5 +530,5 @@ pub fn psnr(a: &[f32], b: &[f32]) -> Result<f64, RenderError> {
             index: 0,
         });
     }
-    Ok(-10.0 * mse.log10())
+    Ok(-10.0 * mse.max(PSNR_MSE_FLOOR).log10())
 }

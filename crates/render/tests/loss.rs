@@ -114,7 +114,7 @@ fn identical_images() {
     assert!(loss.abs() < 1e-6);
     assert!(grad.iter().all(|g| g.abs() < 1e-6));
     assert!((ssim(&a, &a, w, h).unwrap() - 1.0).abs() < 1e-6);
-    assert!(psnr(&a, &a).unwrap().is_infinite());
+    assert_eq!(psnr(&a, &a).unwrap(), screwsplat_render::PSNR_CAP_DB);
 }
 
 #[test]

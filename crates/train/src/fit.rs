@@ -147,18 +147,6 @@ fn rng_for(seed: u64, purpose: u64, index: u64) -> ChaCha8Rng {
     r
 }
 
-/// PSNR in dB of `render` against `target`, capped at 120 dB for identical
-/// images so averages stay finite.
-pub(crate) fn psnr_db(render: &[f32], target: &[f32]) -> f64 {
-    let mse: f64 = render
-        .iter()
-        .zip(target)
-        .map(|(a, b)| ((a - b) as f64).powi(2))
-        .sum::<f64>()
-        / target.len().max(1) as f64;
-    -10.0 * mse.max(1e-12).log10()
-}
-
 /// The image of a frame composited over white, `[y][x][c]` in `[0, 1]`.
 pub(crate) fn target_rgb(img: &image::RgbaImage) -> Vec<f32> {
     let mut out = Vec::with_capacity((img.width() * img.height() * 3) as usize);
@@ -349,7 +337,7 @@ impl<'a> Trainer<'a> {
             .map_err(render_err)?;
         let (loss, dimg) = loss_and_grad(&fwd.images.rgb, &target, w, h, self.config.lambda_dssim)
             .map_err(render_err)?;
-        let psnr = psnr_db(&fwd.images.rgb, &target) as f32;
+        let psnr = screwsplat_render::psnr(&fwd.images.rgb, &target).map_err(render_err)? as f32;
         let l1 = fwd
             .images
             .rgb

@@ -537,7 +537,12 @@ fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
                         message: e.to_string(),
                     })?;
             let target = crate::fit::target_rgb(&f.image);
-            sum += crate::fit::psnr_db(&out.images.rgb, &target);
+            sum += screwsplat_render::psnr(&out.images.rgb, &target).map_err(|e| {
+                TrainError::Render {
+                    step: t.step,
+                    message: e.to_string(),
+                }
+            })?;
             n += 1;
         }
     }
