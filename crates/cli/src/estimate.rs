@@ -154,8 +154,8 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
             ..RasterConfig::default()
         },
         ropts: ReplicateOptions {
-            active_gamma: 0.1,
-            min_alpha: 1.0 / 255.0,
+            active_gamma: screwsplat_model::ACTIVE_CONFIDENCE,
+            min_alpha: screwsplat_render::ALPHA_MIN,
             sh_degree: model.sh_degree,
         },
     };

@@ -274,7 +274,7 @@ mod tests {
     #[test]
     fn a_sweep_has_its_frames_and_moves() {
         let model = test_model();
-        let joints = screwsplat_run::joints(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
         let opts = AnimOptions {
             frames: 6,
             ..AnimOptions::new(test_camera())
@@ -315,7 +315,7 @@ mod tests {
     #[test]
     fn bad_requests_are_errors() {
         let model = test_model();
-        let joints = screwsplat_run::joints(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
         let opts = AnimOptions::new(test_camera());
         let e = sweep_values(&model, &joints, Sweep::Joint(5), &opts)
             .unwrap_err()

@@ -525,7 +525,7 @@ mod tests {
     #[test]
     fn the_sheet_has_its_size_and_content() {
         let model = test_model();
-        let joints = screwsplat_run::joints(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
         let dir = tempfile::tempdir().unwrap();
         let curves = RgbaImage::from_pixel(300, 120, Rgba([10, 200, 10, 255]));
         curves.save(dir.path().join("curves.png")).unwrap();

@@ -37,8 +37,7 @@ use crate::error::{ExportError, Result, create_dir};
 use glam::DVec3;
 use screwsplat_geometry::Mesh;
 use screwsplat_math::JointKind;
-use screwsplat_model::Model;
-use screwsplat_run::pose::ACTIVE_GAMMA;
+use screwsplat_model::{ACTIVE_CONFIDENCE, Model};
 use screwsplat_run::{JointReport, MeshOptions, RunError, Selection, mesh_model, write_atomic};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -55,14 +54,14 @@ pub struct PartMeshInput {
 /// The part meshes [`write_urdf`] needs, made by the evaluation's depth
 /// fusion ([`mesh_model`], 48 rig renders per part at `opts`' size) at
 /// every joint value 0: the base and each part of a screw rendered in
-/// training (confidence above [`ACTIVE_GAMMA`]). Parts with no visible
+/// training (confidence above [`ACTIVE_CONFIDENCE`]). Parts with no visible
 /// Gaussian are left out.
 pub fn part_meshes(model: &Model, opts: &MeshOptions) -> Result<Vec<PartMeshInput>> {
     screwsplat_run::pose::check_model(model)?;
     let zero = vec![0.0; model.screws.len()];
     let mut out = Vec::new();
     for part in 0..model.gaussians.n_parts {
-        if part > 0 && model.screws.gamma(part - 1) <= ACTIVE_GAMMA {
+        if part > 0 && model.screws.gamma(part - 1) <= ACTIVE_CONFIDENCE {
             continue;
         }
         match mesh_model(model, &zero, Selection::Part(part), opts) {
@@ -522,7 +521,7 @@ mod tests {
     #[test]
     fn the_urdf_parses_and_moves_parts_like_the_screws() {
         let model = test_model();
-        let joints = screwsplat_run::joints(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
         assert_eq!(joints.len(), 2);
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("export");
@@ -629,7 +628,7 @@ mod tests {
             }
         }
         let dir = tempfile::tempdir().unwrap();
-        let joints = screwsplat_run::joints(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
         let r = write_urdf(
             dir.path(),
             &model,
@@ -661,7 +660,7 @@ mod tests {
     #[test]
     fn bad_paths_and_joints_are_clear_errors() {
         let model = test_model();
-        let joints = screwsplat_run::joints(&model, 0.1);
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join("a_file");
         std::fs::write(&file, b"x").unwrap();

@@ -31,5 +31,6 @@ pub use knn::nearest_neighbour_log_scales;
 pub use model::{FoldTarget, HARD_PART_MARGIN, Model, PruneReport};
 pub use params::{AngleMap, JointAngles, PartGaussians, ScrewPrimitive, Screws, sigmoid};
 pub use replicate::{
-    ModelGrads, ReplicaCache, ReplicaMap, ReplicateOptions, backward, parsimony, replicate,
+    ACTIVE_CONFIDENCE, ModelGrads, ReplicaCache, ReplicaMap, ReplicateOptions, backward, parsimony,
+    replicate,
 };

@@ -46,6 +46,11 @@ const CHUNK: usize = 1024;
 /// Row-major identity, the SH frame of copies that do not rotate.
 const IDENTITY9: [f32; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
+/// Screws with a confidence above this are rendered and reported (the
+/// paper's 0.1): the default of `fit --min-confidence` and of everything
+/// that renders a fitted model.
+pub const ACTIVE_CONFIDENCE: f32 = 0.1;
+
 /// Settings of [`replicate`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReplicateOptions {
@@ -63,8 +68,8 @@ impl Default for ReplicateOptions {
     /// The paper's thresholds and SH degree 0 (always available).
     fn default() -> Self {
         Self {
-            active_gamma: 0.1,
-            min_alpha: 1.0 / 255.0,
+            active_gamma: ACTIVE_CONFIDENCE,
+            min_alpha: screwsplat_render::ALPHA_MIN,
             sh_degree: 0,
         }
     }

@@ -3,6 +3,11 @@
 use crate::error::RenderError;
 use screwsplat_math::Camera;
 
+/// The rasterizer's alpha cut: a Gaussian contributes to a pixel only
+/// where its alpha reaches 1/255 (the 3DGS convention); replication drops
+/// copies below it too.
+pub const ALPHA_MIN: f32 = 1.0 / 255.0;
+
 /// Constants of the rasterizer. The defaults are gsplat's (classic 3DGS mode)
 /// except `alpha_max`, which follows the original 3DGS (0.99).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,7 +46,7 @@ impl Default for RasterConfig {
             eps2d: 0.3,
             near: 0.01,
             far: 1e10,
-            alpha_min: 1.0 / 255.0,
+            alpha_min: ALPHA_MIN,
             alpha_max: 0.99,
             transmittance_min: 1e-4,
             max_extent_sigma: 3.33,

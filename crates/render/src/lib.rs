@@ -88,7 +88,7 @@ pub mod reference;
 mod sh;
 
 pub use backend::{ImageGrads, RasterBackend, RenderImages, RenderStats, Rendered};
-pub use config::RasterConfig;
+pub use config::{ALPHA_MIN, RasterConfig};
 pub use cpu::{CpuBackend, CpuState};
 pub use error::RenderError;
 pub use gaussians::{Gaussians, Gradients, Labels, sh_coeffs_for_degree};

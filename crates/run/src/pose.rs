@@ -4,7 +4,7 @@
 //!
 //! - [`Selection::Whole`]: the model as training renders it. Every
 //!   part-aware Gaussian is replicated into its base copy and one copy per
-//!   active screw (confidence above [`ACTIVE_GAMMA`]), each copy's opacity
+//!   active screw (confidence above [`ACTIVE_CONFIDENCE`]), each copy's opacity
 //!   scaled by its part probability (and the screw's confidence), by
 //!   [`screwsplat_model::replicate`]; copy `j + 1` is then moved by
 //!   `exp([S_j] theta_j)`.
@@ -23,16 +23,9 @@
 use crate::error::{Result, RunError};
 use glam::{DQuat, DVec3};
 use screwsplat_math::{JointKind, Rigid};
-use screwsplat_model::{JointAngles, Model, ReplicateOptions, replicate};
-use screwsplat_render::{Gaussians, Labels, sh_coeffs_for_degree};
+use screwsplat_model::{ACTIVE_CONFIDENCE, JointAngles, Model, ReplicateOptions, replicate};
+use screwsplat_render::{ALPHA_MIN, Gaussians, Labels, sh_coeffs_for_degree};
 use serde::{Deserialize, Serialize};
-
-/// Screws with a confidence above this are rendered (the paper's 0.1).
-pub const ACTIVE_GAMMA: f32 = 0.1;
-
-/// Copies whose effective opacity is below this are not rendered: the
-/// rasterizer's alpha cut-off, 1/255.
-pub const MIN_ALPHA: f32 = 1.0 / 255.0;
 
 /// Gaussians with an effective opacity below this do not count towards a
 /// posed bounding box, as in the official evaluation code (0.005), so that
@@ -206,8 +199,8 @@ pub fn posed_gaussians(model: &Model, values: &[f64], selection: Selection) -> R
             // may use values outside the model's bounded angle range.
             let zero = JointAngles::new(1, &model.screws.kinds());
             let opts = ReplicateOptions {
-                active_gamma: ACTIVE_GAMMA,
-                min_alpha: MIN_ALPHA,
+                active_gamma: ACTIVE_CONFIDENCE,
+                min_alpha: ALPHA_MIN,
                 sh_degree: model.sh_degree,
             };
             let (mut out, map, _) = replicate(g, &model.screws, &zero, 0, &opts);
@@ -319,8 +312,8 @@ mod tests {
     fn posing_at_a_configuration_reproduces_replication() {
         let m = model();
         let opts = ReplicateOptions {
-            active_gamma: ACTIVE_GAMMA,
-            min_alpha: MIN_ALPHA,
+            active_gamma: ACTIVE_CONFIDENCE,
+            min_alpha: ALPHA_MIN,
             sh_degree: 1,
         };
         for k in 0..2 {

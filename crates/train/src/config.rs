@@ -92,7 +92,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 20_001, help_heading = "Screws")]
     pub screw_prune_at: u64,
     /// Screws at or below this confidence are pruned, and not rendered while training.
-    #[arg(long, default_value_t = 0.1, help_heading = "Screws")]
+    #[arg(long, default_value_t = screwsplat_model::ACTIVE_CONFIDENCE, help_heading = "Screws")]
     pub min_confidence: f32,
     /// Revolute screws whose angle range is at or below this (rad) are pruned.
     #[arg(long, default_value_t = 0.1, help_heading = "Screws")]
