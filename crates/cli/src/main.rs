@@ -1,5 +1,7 @@
 //! The `screwsplat` command line.
 
+#![warn(missing_docs)]
+
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};

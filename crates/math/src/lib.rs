@@ -2,6 +2,8 @@
 //! cameras in the OpenCV convention, conversions from the OpenGL/Blender
 //! convention used by nerfstudio files, and the paper's 48-camera rig.
 
+#![warn(missing_docs)]
+
 pub mod camera;
 pub mod rig;
 pub mod rigid;

@@ -24,6 +24,8 @@
 //!   adjacent triangles neither overlap nor leave cracks.
 //! - Output is deterministic and independent of the number of threads.
 
+#![warn(missing_docs)]
+
 mod prepare;
 mod raster;
 

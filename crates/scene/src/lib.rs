@@ -5,6 +5,8 @@
 //! Objects come from PartNet-Mobility style URDF + OBJ/MTL files
 //! ([`urdf::load_urdf`]) or are built in ([`builtin::builtin`]).
 
+#![warn(missing_docs)]
+
 pub mod builtin;
 pub mod mesh;
 pub mod obj;

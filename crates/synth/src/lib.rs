@@ -3,6 +3,8 @@
 //! ground truth (joints in world coordinates, per-part surface samples) so
 //! that recognition can be measured.
 
+#![warn(missing_docs)]
+
 use glam::DVec3;
 use image::RgbaImage;
 use rand::seq::SliceRandom;

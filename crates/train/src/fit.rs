@@ -117,7 +117,7 @@ pub struct Trainer<'a> {
     /// Sums since the last log record.
     window: Window,
     /// Redundant screws folded at the pruning step.
-    pub folds: crate::redundancy::FoldSearch,
+    pub folds: crate::fold::FoldSearch,
     /// Screws split at the pruning step, in order.
     pub splits: Vec<crate::split::SplitDecision>,
     /// Hinges that became slides at the pruning step.
@@ -483,8 +483,8 @@ impl<'a> Trainer<'a> {
             self.optimizer.select_rows(&visible);
             self.pruned_invisible = visible.iter().filter(|v| !**v).count();
             if self.config.fold_tolerance > 0.0 && self.config.spawn.is_none() {
-                let views = crate::redundancy::FoldViews::new(self.dataset, self.config.fold_views);
-                let cfg = crate::redundancy::FoldConfig {
+                let views = crate::fold::FoldViews::new(self.dataset, self.config.fold_views);
+                let cfg = crate::fold::FoldConfig {
                     tolerance: self.config.fold_tolerance,
                     lambda_dssim: self.config.lambda_dssim,
                     ..Default::default()
@@ -494,7 +494,7 @@ impl<'a> Trainer<'a> {
                     step: done,
                     message: e.to_string(),
                 };
-                self.folds = crate::redundancy::fold_redundant(
+                self.folds = crate::fold::fold_redundant(
                     &mut self.model,
                     &views,
                     &self.raster,
@@ -563,8 +563,8 @@ impl<'a> Trainer<'a> {
     /// opaque over it.
     fn refit_folds(
         &mut self,
-        views: &crate::redundancy::FoldViews<'_>,
-        cfg: &crate::redundancy::FoldConfig,
+        views: &crate::fold::FoldViews<'_>,
+        cfg: &crate::fold::FoldConfig,
         ropts: &ReplicateOptions,
     ) -> Result<(), TrainError> {
         let done = self.step;
@@ -594,14 +594,14 @@ impl<'a> Trainer<'a> {
             // shows one configuration), but not the other way round first.
             suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             let before = self.refit_loss(self.model.clone(), views, ropts)?;
-            let revalue = crate::redundancy::revalue_for(&self.model);
+            let revalue = crate::fold::revalue_for(&self.model);
             let mut applied = false;
             for (hidden, j) in suspects {
                 // Only a screw whose part some configuration all but hides
                 // may go to the base: the Blender cabinet's door (a share
                 // of 0.21) cost 11 % there after the refit, within the
                 // tolerance, while the spurious slides folded so had 0.004.
-                let list = crate::redundancy::shortlist(
+                let list = crate::fold::shortlist(
                     &self.model,
                     j,
                     revalue,
@@ -622,7 +622,7 @@ impl<'a> Trainer<'a> {
                 if let Some((loss, target, trial)) = best
                     && loss <= before * (1.0 + cfg.tolerance)
                 {
-                    self.folds.applied.push(crate::redundancy::FoldDecision {
+                    self.folds.applied.push(crate::fold::FoldDecision {
                         screw: j,
                         target,
                         loss_before: before,
@@ -649,7 +649,7 @@ impl<'a> Trainer<'a> {
     fn refit_loss(
         &self,
         mut model: Model,
-        views: &crate::redundancy::FoldViews<'_>,
+        views: &crate::fold::FoldViews<'_>,
         ropts: &ReplicateOptions,
     ) -> Result<f64, TrainError> {
         let mut optimizer = self.optimizer.clone();

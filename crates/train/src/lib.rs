@@ -2,12 +2,14 @@
 //! 3DGS densification and pruning, the official schedule (re-initialisation,
 //! screw pruning, fine-tuning), checkpoints, logs and reports.
 
+#![warn(missing_docs)]
+
 pub mod adam;
 pub mod config;
 pub mod densify;
 pub mod fit;
+pub mod fold;
 pub mod log;
-pub mod redundancy;
 pub mod report;
 pub mod retype;
 pub mod run;

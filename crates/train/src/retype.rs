@@ -11,7 +11,7 @@
 //! images equally, the slide is the simpler. A real hinge turns its part
 //! about a line at or inside it, so it is never tried.
 
-use crate::redundancy::{FoldViews, search_value};
+use crate::fold::{FoldViews, search_value};
 use screwsplat_math::{JointKind, Screw};
 use screwsplat_model::{Model, ReplicateOptions, ScrewPrimitive};
 use screwsplat_render::{RasterConfig, RenderError};

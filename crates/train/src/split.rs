@@ -19,7 +19,7 @@
 //! fold cost is its split's gain, so a joint that only a split showed is
 //! flagged weak.
 
-use crate::redundancy::{FoldViews, search_value};
+use crate::fold::{FoldViews, search_value};
 use screwsplat_model::{Model, ReplicateOptions};
 use screwsplat_render::{RasterConfig, RenderError};
 use serde::{Deserialize, Serialize};

@@ -8,7 +8,7 @@ use glam::DVec3;
 use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, Screw};
 use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
-use screwsplat_train::redundancy::{FoldConfig, FoldViews, fold_redundant};
+use screwsplat_train::fold::{FoldConfig, FoldViews, fold_redundant};
 use screwsplat_train::retype::retype_slides;
 use screwsplat_train::split::{SplitDecision, split_merged};
 

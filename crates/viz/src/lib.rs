@@ -2,6 +2,8 @@
 //! built-in 5x7 bitmap font (no font files needed), image tiling for contact
 //! sheets, and simple line plots of training curves.
 
+#![warn(missing_docs)]
+
 pub mod plot;
 
 use image::{Rgba, RgbaImage};
