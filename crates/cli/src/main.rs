@@ -15,11 +15,13 @@ use screwsplat_synth::{
 use screwsplat_train::{FitOptions, TrainConfig};
 use std::path::{Path, PathBuf};
 
+mod bench;
 mod estimate;
-mod evaluate;
+mod eval;
 mod export;
 mod goal;
 mod plan;
+mod render;
 mod run_files;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
@@ -66,11 +68,11 @@ enum Command {
     /// Estimate the joint values of the object seen in new images.
     Estimate(estimate::EstimateArgs),
     /// Render a fitted model: RGB, depth and part segmentation.
-    Render(evaluate::RenderArgs),
+    Render(render::RenderArgs),
     /// Measure a fitted model against ground truth (metrics.json).
-    Eval(evaluate::EvalArgs),
+    Eval(eval::EvalArgs),
     /// Synthesise, fit and evaluate a suite of objects into one table.
-    Bench(evaluate::BenchArgs),
+    Bench(bench::BenchArgs),
     /// Pick target joint values from a text prompt with CLIP.
     Goal(goal::GoalArgs),
     /// Export a fitted model: URDF with part meshes, or 3DGS PLY.
@@ -215,9 +217,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Plan(a) => plan::plan(&a),
         Command::Estimate(a) => estimate::estimate(&a),
-        Command::Render(a) => evaluate::render(&a),
-        Command::Eval(a) => evaluate::eval(&a),
-        Command::Bench(a) => evaluate::bench(&a, cli.quiet),
+        Command::Render(a) => render::render(&a),
+        Command::Eval(a) => eval::eval(&a),
+        Command::Bench(a) => bench::bench(&a, cli.quiet),
         Command::Goal(a) => goal::goal(&a),
         Command::Export(a) => export::export(&a),
         Command::Summary(a) => export::summary(&a),
