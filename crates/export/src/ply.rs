@@ -248,16 +248,13 @@ impl Splats {
     }
 }
 
-/// `logit(sigmoid(logit) * scale)` in f64, unchanged for `scale == 1`.
+/// `logit(sigmoid(logit) * scale)`, unchanged for `scale == 1`
+/// ([`screwsplat_model::scaled_opacity_logit`]).
 fn scaled_logit(logit: f32, scale: f32) -> f32 {
     if scale == 1.0 {
         return logit;
     }
-    let p = (1.0 / (1.0 + (-(logit as f64)).exp())) * scale as f64;
-    // A zero share would be an infinite logit; replication never emits
-    // one, but the smallest positive opacity keeps the file valid anyway.
-    let p = p.clamp(1e-30, 1.0 - 1e-16);
-    (p.ln() - (-p).ln_1p()) as f32
+    screwsplat_model::scaled_opacity_logit(logit, scale as f64, 1.0)
 }
 
 /// Which part imported Gaussians belong to.

@@ -28,7 +28,7 @@ mod replicate;
 pub use error::ModelError;
 pub use io::{MODEL_FORMAT_VERSION, MODEL_MAGIC, load_model, save_model};
 pub use knn::nearest_neighbour_log_scales;
-pub use model::{FoldTarget, HARD_PART_MARGIN, Model, PruneReport};
+pub use model::{FoldTarget, HARD_PART_MARGIN, Model, PruneReport, scaled_opacity_logit};
 pub use params::{AngleMap, JointAngles, PartGaussians, ScrewPrimitive, Screws, sigmoid};
 pub use replicate::{
     ACTIVE_CONFIDENCE, ModelGrads, ReplicaCache, ReplicaMap, ReplicateOptions, backward, parsimony,

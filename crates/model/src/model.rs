@@ -300,8 +300,9 @@ impl Model {
 }
 
 /// The opacity logit whose opacity is `num / den` times that of `logit`,
-/// kept just inside (0, 1) so the logit stays finite.
-fn scaled_opacity_logit(logit: f32, num: f64, den: f64) -> f32 {
+/// kept just inside (0, 1) so the logit stays finite: how a Gaussian keeps
+/// the opacity a share of it rendered, here and in exported splats.
+pub fn scaled_opacity_logit(logit: f32, num: f64, den: f64) -> f32 {
     let s = (sigmoid(logit as f64) * num / den).clamp(1e-7, 1.0 - 1e-7);
     (s / (1.0 - s)).ln() as f32
 }
