@@ -1,7 +1,5 @@
 //! What can go wrong in an evaluation, said in terms of the caller's input.
 
-use std::path::PathBuf;
-
 /// Why a metric could not be computed.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -53,25 +51,6 @@ pub enum EvalError {
     /// An option is out of range.
     #[error("invalid option: {0}")]
     Options(String),
-    /// Reading or writing a file failed.
-    #[error("{}: {action}: {source}", path.display())]
-    Io {
-        /// The file concerned.
-        path: PathBuf,
-        /// What was being done.
-        action: &'static str,
-        /// The underlying error.
-        #[source]
-        source: std::io::Error,
-    },
-    /// A file is not in the format expected.
-    #[error("{}: {message}", path.display())]
-    Format {
-        /// The file concerned.
-        path: PathBuf,
-        /// What is wrong with it.
-        message: String,
-    },
 }
 
 impl From<screwsplat_model::ModelError> for EvalError {

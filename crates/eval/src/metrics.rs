@@ -81,6 +81,7 @@ use screwsplat_data::{Configuration, Dataset, GroundTruth, GtJoint};
 use screwsplat_geometry::{chamfer, sample_surface};
 use screwsplat_math::JointKind;
 use screwsplat_model::Model;
+use screwsplat_run::RunError;
 use screwsplat_run::pose::check_model;
 use screwsplat_run::view::WHITE;
 use screwsplat_run::{
@@ -745,7 +746,7 @@ pub fn appearance_metrics(
 
 /// Writes `metrics.json` (pretty JSON, atomically).
 pub fn write_metrics(path: &Path, m: &Metrics) -> Result<()> {
-    let mut bytes = serde_json::to_vec_pretty(m).map_err(|e| EvalError::Format {
+    let mut bytes = serde_json::to_vec_pretty(m).map_err(|e| RunError::Format {
         path: path.to_path_buf(),
         message: format!("cannot encode metrics: {e}"),
     })?;
@@ -755,20 +756,21 @@ pub fn write_metrics(path: &Path, m: &Metrics) -> Result<()> {
 
 /// Reads a `metrics.json` written by [`write_metrics`].
 pub fn read_metrics(path: &Path) -> Result<Metrics> {
-    let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
+    let bytes = std::fs::read(path).map_err(|source| RunError::Io {
         path: path.to_path_buf(),
         action: "cannot read the metrics",
         source,
     })?;
-    let m: Metrics = serde_json::from_slice(&bytes).map_err(|e| EvalError::Format {
+    let m: Metrics = serde_json::from_slice(&bytes).map_err(|e| RunError::Format {
         path: path.to_path_buf(),
         message: format!("not a metrics file: {e}"),
     })?;
     if m.format != METRICS_FORMAT {
-        return Err(EvalError::Format {
+        return Err(RunError::Format {
             path: path.to_path_buf(),
             message: format!("format {:?}, expected {METRICS_FORMAT:?}", m.format),
-        });
+        }
+        .into());
     }
     Ok(m)
 }
