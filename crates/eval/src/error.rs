@@ -3,7 +3,8 @@
 /// Why a metric could not be computed.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    /// The run could not be read, posed, rendered or meshed.
+    /// The run could not be read, posed, rendered or meshed, or a file
+    /// could not be read or written.
     #[error(transparent)]
     Run(#[from] screwsplat_run::RunError),
     /// The dataset has no ground truth to compare with.
