@@ -86,12 +86,18 @@ mod project;
 mod raster;
 pub mod reference;
 mod sh;
+pub mod sh_rotation;
 
 pub use backend::{ImageGrads, RasterBackend, RenderImages, RenderStats, Rendered};
 pub use config::{ALPHA_MIN, RasterConfig};
 pub use cpu::{CpuBackend, CpuState};
 pub use error::RenderError;
 pub use gaussians::{Gaussians, Gradients, Labels, sh_coeffs_for_degree};
+pub use sh_rotation::ShRotation;
+
+/// The degree-0 SH basis constant: colour `= SH_C0 * f_dc + 0.5`.
+pub const SH_C0: f32 = sh::C0;
+
 pub use loss::{PSNR_CAP_DB, PSNR_MSE_FLOOR, SsimTarget, loss_and_grad, psnr, ssim, ssim_to};
 
 /// Side of the square screen tiles, in pixels.
