@@ -2,13 +2,14 @@
 //! found by Bayesian optimisation of the rendering loss within the
 //! recovered limits, then refined by gradient descent through the renderer.
 
-use crate::run_files::{load_run, screw_values, search_bounds, write_file};
+use crate::run_files::{screw_values, search_bounds, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
 use screwsplat_manip::{BoOptions, minimize};
 use screwsplat_math::Camera;
 use screwsplat_model::{JointAngles, Model, ReplicateOptions, backward, replicate};
 use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
+use screwsplat_run::load_run;
 use std::path::PathBuf;
 use std::time::Instant;
 

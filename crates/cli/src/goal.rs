@@ -2,11 +2,12 @@
 //! CLIP loss over renders of the fitted model (the paper's directional
 //! CLIP loss, or the plain cosine similarity it compares against).
 
-use crate::run_files::{load_run, render_rgb, screw_values, search_bounds, write_file};
+use crate::run_files::{render_rgb, screw_values, search_bounds, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_clip::{ClipImage, ClipModel, DirectionalClipLoss, cosine_loss};
 use screwsplat_manip::{BoOptions, minimize};
 use screwsplat_math::paper_rig;
+use screwsplat_run::load_run;
 use std::path::PathBuf;
 
 /// Which CLIP loss to minimise.

@@ -1,10 +1,11 @@
 //! `screwsplat plan`: a gripper trajectory that moves one recovered joint.
 
-use crate::run_files::{load_run, render_rgb, write_file};
+use crate::run_files::{render_rgb, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_manip::{Panda, TrajectoryOptions, affordance, trajectory};
 use screwsplat_math::glam::{DMat3, DVec3};
 use screwsplat_math::{JointKind, Rigid, paper_rig};
+use screwsplat_run::load_run;
 use screwsplat_viz::Canvas;
 use std::path::PathBuf;
 

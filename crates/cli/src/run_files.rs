@@ -1,10 +1,10 @@
-//! What the commands that use a fitted run share: loading it, writing
-//! results, rendering it, and the joint-value search box.
+//! What the commands that use a fitted run share: loading its model,
+//! writing results, rendering it, and the joint-value search box.
 
 use anyhow::{Context, Result};
 use screwsplat_math::Camera;
 use screwsplat_model::{Model, load_model};
-use screwsplat_run::{JointReport, Pose, RunPaths, RunReport, Selection, render_view};
+use screwsplat_run::{JointReport, Pose, RunPaths, Selection, render_view};
 use std::path::Path;
 
 /// Loads `RUN/model.ssm`.
@@ -13,11 +13,6 @@ pub fn load_model_at(run: &Path) -> Result<Model> {
     Ok(load_model(&p)
         .with_context(|| format!("cannot load the model {}", p.display()))?
         .0)
-}
-
-/// Loads a run's model and report, checking that they belong together.
-pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
-    Ok(screwsplat_run::load_run(run)?)
 }
 
 /// Writes `bytes` to `path` atomically, creating its folder first.

@@ -76,6 +76,16 @@ pub enum RunError {
     },
 }
 
+impl From<screwsplat_files::WriteError> for RunError {
+    fn from(e: screwsplat_files::WriteError) -> Self {
+        RunError::Io {
+            path: e.path,
+            action: e.action,
+            source: e.source,
+        }
+    }
+}
+
 impl From<screwsplat_model::ModelError> for RunError {
     fn from(e: screwsplat_model::ModelError) -> Self {
         Self::Model(e.to_string())

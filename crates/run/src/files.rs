@@ -5,16 +5,6 @@ use std::path::Path;
 
 pub use screwsplat_files::write_atomic;
 
-impl From<screwsplat_files::WriteError> for RunError {
-    fn from(e: screwsplat_files::WriteError) -> Self {
-        RunError::Io {
-            path: e.path,
-            action: e.action,
-            source: e.source,
-        }
-    }
-}
-
 /// Encodes an image as PNG in memory.
 pub(crate) fn encode_png<P, C>(img: &image::ImageBuffer<P, C>, path: &Path) -> Result<Vec<u8>>
 where

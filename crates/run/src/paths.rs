@@ -5,8 +5,6 @@ use std::path::{Path, PathBuf};
 /// Files of a run folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunPaths {
-    /// The folder itself.
-    pub root: PathBuf,
     /// The final model.
     pub model: PathBuf,
     /// The latest checkpoint of the model.
@@ -33,7 +31,6 @@ impl RunPaths {
     /// The files of the run folder `run`.
     pub fn new(run: &Path) -> Self {
         Self {
-            root: run.to_path_buf(),
             model: run.join("model.ssm"),
             checkpoint: run.join("checkpoint.ssm"),
             optimizer: run.join("checkpoint.opt"),
