@@ -191,13 +191,14 @@ fn run(cli: Cli) -> Result<()> {
                         None => a.train.revolute_screws + a.train.prismatic_screws,
                     };
                     let sh = ((a.train.sh_degree + 1) * (a.train.sh_degree + 1)) as usize;
-                    let opts = screwsplat_export::ImportOptions {
+                    use screwsplat_model::splats::{ImportOptions, Parts, import_ply};
+                    let opts = ImportOptions {
                         n_parts: screws + 1,
                         sh_coeffs: Some(sh),
                         ..Default::default()
                     };
                     Some(
-                        screwsplat_export::import_ply(p, &screwsplat_export::Parts::Uniform, &opts)
+                        import_ply(p, &Parts::Uniform, &opts)
                             .with_context(|| format!("cannot start from {}", p.display()))?,
                     )
                 }

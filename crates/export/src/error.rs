@@ -24,13 +24,10 @@ pub enum ExportError {
         /// What is wrong with it, and where.
         message: String,
     },
-    /// PLY bytes that do not hold Gaussians or points (no file named yet:
-    /// [`crate::ply::read_ply`] turns this into [`ExportError::Format`]).
-    #[error("invalid PLY data: {0}")]
-    PlyData(String),
-    /// The model's tensors do not belong together or hold bad values.
-    #[error("invalid model: {0}")]
-    Model(String),
+    /// The model's tensors do not belong together or hold bad values, or
+    /// one of its files could not be written.
+    #[error("{}", model_message(.0))]
+    Model(screwsplat_model::ModelError),
     /// A recovered joint does not fit the model it is exported with.
     #[error("recovered joint {index} (screw {screw}): {message}")]
     Joint {
@@ -59,7 +56,16 @@ pub enum ExportError {
 
 impl From<screwsplat_model::ModelError> for ExportError {
     fn from(e: screwsplat_model::ModelError) -> Self {
-        Self::Model(e.to_string())
+        Self::Model(e)
+    }
+}
+
+/// A model error, said as invalid model unless it names its own file.
+fn model_message(e: &screwsplat_model::ModelError) -> String {
+    use screwsplat_model::ModelError as M;
+    match e {
+        M::Io { .. } | M::Format { .. } | M::InvalidModel { .. } => e.to_string(),
+        _ => format!("invalid model: {e}"),
     }
 }
 

@@ -1,8 +1,7 @@
 //! Exports that make a fitted ScrewSplat model usable elsewhere:
 //!
 //! - [`ply`]: the Gaussians as a 3DGS PLY file at any joint values, whole
-//!   or one part per file, and PLY files (ours, other 3DGS tools', point
-//!   clouds) back into part-aware Gaussians for a fit to start from;
+//!   or one part per file;
 //! - [`urdf`]: a URDF robot description of the recovered joints, with one
 //!   mesh per link, for simulators and robot software;
 //! - [`anim`]: a GIF of each joint sweeping through its range;
@@ -28,9 +27,6 @@ pub use anim::{
     AnimOptions, FixedPose, Sweep, encode_gif, rig_camera, sweep_frames, sweep_values, write_gif,
 };
 pub use error::{ExportError, Result};
-pub use ply::{
-    ImportOptions, PartFile, Parts, Splats, decode_ply, encode_ply, import_part_plys, import_ply,
-    model_splats, read_ply, write_model_ply, write_part_plys, write_ply,
-};
+pub use ply::{PartFile, model_splats, write_model_ply, write_part_plys};
 pub use summary::{SummaryOptions, summary_sheet, write_summary};
 pub use urdf::{PartMeshInput, UrdfExport, UrdfOptions, part_meshes, write_urdf};

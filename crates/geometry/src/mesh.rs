@@ -1,14 +1,16 @@
 //! Indexed triangle meshes and their files.
 //!
-//! PLY files are binary little-endian: `element vertex` with `float x, y, z`
-//! and `element face` with `property list uchar int vertex_indices`, which
-//! every mesh viewer opens. OBJ files hold `v` and `f` lines only. Both are
+//! PLY files are written binary little-endian: `element vertex` with
+//! `float x, y, z` and `element face` with `property list uchar int
+//! vertex_indices`, which every mesh viewer opens; other tools' PLY meshes
+//! (ascii, big-endian, more properties, polygons) are read too. OBJ files hold `v` and `f` lines only. Both are
 //! written atomically: the bytes go to a temporary file beside the target,
 //! are synced, and the file is renamed over the target, so a reader (or a
 //! crash) sees either the old file or the complete new one.
 
 use crate::error::{GeometryError, Result};
 use glam::DVec3;
+use screwsplat_ply::{Element, Encoding, Header, Property, Reader, Scalar, Writer};
 use std::path::Path;
 
 /// An indexed triangle mesh.
@@ -99,162 +101,86 @@ impl Mesh {
         crate::point::bounds_of(&self.vertices)
     }
 
-    /// The mesh as a binary little-endian PLY file.
-    pub fn encode_ply(&self) -> Vec<u8> {
-        let header = format!(
-            "ply\nformat binary_little_endian 1.0\ncomment screwsplat-geometry mesh\n\
-             element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-             element face {}\nproperty list uchar int vertex_indices\nend_header\n",
-            self.vertices.len(),
-            self.triangles.len()
+    /// The mesh as a binary little-endian PLY file; refuses meshes whose
+    /// indices would not fit PLY's signed 32-bit `int`.
+    pub fn encode_ply(&self) -> Result<Vec<u8>> {
+        self.validate()?;
+        if self.vertices.len() > i32::MAX as usize {
+            return Err(GeometryError::Parameter(format!(
+                "{} vertices do not fit PLY's signed 32-bit indices",
+                self.vertices.len()
+            )));
+        }
+        let xyz = ["x", "y", "z"].map(|a| Property::scalar(Scalar::F32, a));
+        let faces = Property::list(Scalar::U8, Scalar::I32, "vertex_indices");
+        let mut header = Header::new(
+            Encoding::BinaryLittleEndian,
+            vec![
+                Element::new("vertex", self.vertices.len(), xyz.to_vec()),
+                Element::new("face", self.triangles.len(), vec![faces]),
+            ],
         );
-        let mut out =
-            Vec::with_capacity(header.len() + 12 * self.vertices.len() + 13 * self.triangles.len());
-        out.extend_from_slice(header.as_bytes());
+        header.comments.push("screwsplat-geometry mesh".into());
+        let mut w = Writer::new(header);
+        let fit = |e: screwsplat_ply::PlyError| GeometryError::Parameter(e.to_string());
         for v in &self.vertices {
-            for x in v {
-                out.extend_from_slice(&x.to_le_bytes());
+            for &x in v {
+                w.push(x as f64).map_err(fit)?;
             }
         }
         for t in &self.triangles {
-            out.push(3);
-            for &i in t {
-                // PLY's `int` is signed: [`Mesh::write_ply`] refuses meshes
-                // whose indices would not fit.
-                out.extend_from_slice(&i.to_le_bytes());
-            }
+            w.push_list(&t.map(f64::from)).map_err(fit)?;
         }
-        out
+        w.finish().map_err(fit)
     }
 
-    /// Parses a PLY file in the layout [`Mesh::encode_ply`] writes.
-    ///
-    /// Accepts `vertex_indices` or `vertex_index` as the face list name and
-    /// `int` or `uint` indices; anything else (ASCII, big-endian, further
-    /// properties) is rejected with a message saying what was found.
+    /// Parses a PLY mesh: a `vertex` element with `x, y, z` (further
+    /// properties are ignored) and an optional `face` element with a
+    /// `vertex_indices` (or `vertex_index`) list, in any encoding and
+    /// scalar types. Polygons are split into triangle fans.
     pub fn decode_ply(bytes: &[u8]) -> std::result::Result<Mesh, String> {
-        let (header, body) = split_header(bytes)?;
-        let mut lines = header.lines().map(str::trim).filter(|l| !l.is_empty());
-        if lines.next() != Some("ply") {
-            return Err("does not start with 'ply'".into());
-        }
-        let mut format = None;
-        let mut n_vertices = None;
-        let mut n_faces = None;
-        let mut vertex_props = Vec::new();
-        let mut face_list = None;
-        let mut current = "";
-        for line in lines {
-            let words: Vec<&str> = line.split_whitespace().collect();
-            match words.as_slice() {
-                ["format", f, _] => format = Some(f.to_string()),
-                ["comment", ..] | ["obj_info", ..] => {}
-                ["element", "vertex", n] => {
-                    n_vertices = Some(parse_count(n)?);
-                    current = "vertex";
-                }
-                ["element", "face", n] => {
-                    n_faces = Some(parse_count(n)?);
-                    current = "face";
-                }
-                ["element", name, _] => return Err(format!("unexpected element '{name}'")),
-                ["property", "list", count, index, name] if current == "face" => {
-                    if face_list.is_some() {
-                        return Err("more than one face property".into());
-                    }
-                    face_list = Some((count.to_string(), index.to_string(), name.to_string()));
-                }
-                ["property", ty, name] if current == "vertex" => {
-                    vertex_props.push((ty.to_string(), name.to_string()));
-                }
-                ["end_header"] => break,
-                _ => return Err(format!("unexpected header line '{line}'")),
-            }
-        }
-        if format.as_deref() != Some("binary_little_endian") {
-            return Err(format!(
-                "format is {}, expected binary_little_endian",
-                format.as_deref().unwrap_or("missing")
-            ));
-        }
-        let expected_props = [("float", "x"), ("float", "y"), ("float", "z")];
-        if vertex_props.len() != 3
-            || vertex_props
-                .iter()
-                .zip(expected_props)
-                .any(|((t, n), (et, en))| t != et || n != en)
-        {
-            return Err(format!(
-                "vertex properties are {vertex_props:?}, expected float x, y, z"
-            ));
-        }
-        let n_vertices = n_vertices.ok_or("no vertex element")?;
-        let n_faces = n_faces.unwrap_or(0);
-        let signed = match &face_list {
-            None if n_faces == 0 => true,
-            None => return Err("face element without a vertex index list".into()),
-            Some((count, index, name)) => {
-                if count != "uchar" && count != "uint8" {
-                    return Err(format!("face list count type is {count}, expected uchar"));
-                }
-                if name != "vertex_indices" && name != "vertex_index" {
-                    return Err(format!("face list is named '{name}'"));
-                }
-                match index.as_str() {
-                    "int" | "int32" => true,
-                    "uint" | "uint32" => false,
-                    other => return Err(format!("face index type is {other}, expected int")),
-                }
-            }
+        let mut reader = Reader::new(bytes).map_err(|e| e.to_string())?;
+        let header = reader.header().clone();
+        let vertex = header.element("vertex").ok_or("no vertex element")?;
+        let axis = |a: &str| {
+            vertex
+                .property(a)
+                .filter(|&k| vertex.properties[k].list.is_none())
+                .ok_or_else(|| format!("the vertex element has no {a} property"))
         };
-
-        let vertex_bytes = n_vertices.checked_mul(12).ok_or("vertex count overflows")?;
-        if body.len() < vertex_bytes {
-            return Err(format!(
-                "file ends inside the vertices ({} bytes for {n_vertices} vertices)",
-                body.len()
-            ));
-        }
-        let (vbody, mut fbody) = body.split_at(vertex_bytes);
-        let vertices: Vec<[f32; 3]> = vbody
-            .chunks_exact(12)
-            .map(|c| {
-                let f = |k: usize| f32::from_le_bytes([c[k], c[k + 1], c[k + 2], c[k + 3]]);
-                [f(0), f(4), f(8)]
+        let xyz = [axis("x")?, axis("y")?, axis("z")?];
+        let mut vertices = Vec::with_capacity(vertex.count.min(bytes.len() / 3));
+        reader
+            .read("vertex", |row| {
+                vertices.push(xyz.map(|k| row.get(k) as f32));
+                Ok(())
             })
-            .collect();
-        let mut triangles = Vec::with_capacity(n_faces.min(body.len() / 13));
-        for face in 0..n_faces {
-            let Some((&count, rest)) = fbody.split_first() else {
-                return Err(format!("file ends at face {face} of {n_faces}"));
-            };
-            if count != 3 {
-                return Err(format!("face {face} has {count} vertices, expected 3"));
-            }
-            if rest.len() < 12 {
-                return Err(format!("file ends inside face {face} of {n_faces}"));
-            }
-            let mut t = [0u32; 3];
-            for (k, slot) in t.iter_mut().enumerate() {
-                let b = [
-                    rest[4 * k],
-                    rest[4 * k + 1],
-                    rest[4 * k + 2],
-                    rest[4 * k + 3],
-                ];
-                *slot = if signed {
-                    let i = i32::from_le_bytes(b);
-                    u32::try_from(i).map_err(|_| format!("face {face} has negative index {i}"))?
-                } else {
-                    u32::from_le_bytes(b)
-                };
-            }
-            triangles.push(t);
-            fbody = &rest[12..];
+            .map_err(|e| e.to_string())?;
+        let mut triangles = Vec::new();
+        if let Some(face) = header.element("face") {
+            let list = ["vertex_indices", "vertex_index"]
+                .iter()
+                .find_map(|n| face.property(n))
+                .filter(|&k| face.properties[k].list.is_some())
+                .ok_or("the face element has no vertex_indices list")?;
+            reader
+                .read("face", |row| {
+                    let ids = row.list(list);
+                    if ids.len() < 3 {
+                        return Err(format!("a face of {} vertices", ids.len()));
+                    }
+                    let id = |i: f64| {
+                        u32::try_from(i as i64).map_err(|_| format!("negative vertex index {i}"))
+                    };
+                    let first = id(ids[0])?;
+                    for pair in ids[1..].windows(2) {
+                        triangles.push([first, id(pair[0])?, id(pair[1])?]);
+                    }
+                    Ok(())
+                })
+                .map_err(|e| e.to_string())?;
         }
-        if !fbody.is_empty() {
-            return Err(format!("{} bytes after the last face", fbody.len()));
-        }
+        reader.finish().map_err(|e| e.to_string())?;
         let mesh = Mesh {
             vertices,
             triangles,
@@ -265,17 +191,10 @@ impl Mesh {
 
     /// Writes the mesh as binary little-endian PLY, atomically.
     pub fn write_ply(&self, path: &Path) -> Result<()> {
-        self.validate()?;
-        if self.vertices.len() > i32::MAX as usize {
-            return Err(GeometryError::Parameter(format!(
-                "{} vertices do not fit PLY's signed 32-bit indices",
-                self.vertices.len()
-            )));
-        }
-        write_atomic(path, &self.encode_ply())
+        write_atomic(path, &self.encode_ply()?)
     }
 
-    /// Reads a PLY file written by [`Mesh::write_ply`].
+    /// Reads a PLY mesh file ([`Mesh::decode_ply`]).
     pub fn read_ply(path: &Path) -> Result<Mesh> {
         let bytes = std::fs::read(path).map_err(|source| GeometryError::Io {
             path: path.to_path_buf(),
@@ -308,29 +227,6 @@ impl Mesh {
         self.validate()?;
         write_atomic(path, self.encode_obj().as_bytes())
     }
-}
-
-/// Splits a PLY file at the end of its header line.
-fn split_header(bytes: &[u8]) -> std::result::Result<(&str, &[u8]), String> {
-    const END: &[u8] = b"end_header";
-    let at = bytes
-        .windows(END.len())
-        .position(|w| w == END)
-        .ok_or("no end_header")?;
-    let mut body = at + END.len();
-    if bytes.get(body) == Some(&b'\r') {
-        body += 1;
-    }
-    if bytes.get(body) != Some(&b'\n') {
-        return Err("end_header is not followed by a newline".into());
-    }
-    let header = std::str::from_utf8(&bytes[..body]).map_err(|_| "header is not text")?;
-    Ok((header, &bytes[body + 1..]))
-}
-
-fn parse_count(s: &str) -> std::result::Result<usize, String> {
-    s.parse()
-        .map_err(|_| format!("element count '{s}' is not a number"))
 }
 
 /// Writes `bytes` to `path` atomically and durably
@@ -388,27 +284,51 @@ mod tests {
 
     #[test]
     fn ply_decoder_reports_damage() {
-        let bytes = tetrahedron().encode_ply();
+        let bytes = tetrahedron().encode_ply().unwrap();
         assert_eq!(Mesh::decode_ply(&bytes).unwrap(), tetrahedron());
         let cut = Mesh::decode_ply(&bytes[..bytes.len() - 5]).unwrap_err();
-        assert!(cut.contains("ends inside face 3"), "{cut}");
+        assert!(cut.contains("face 3: the file ends early"), "{cut}");
         let mut extra = bytes.clone();
         extra.push(0);
         assert!(
             Mesh::decode_ply(&extra)
                 .unwrap_err()
-                .contains("after the last face")
-        );
-        let ascii = String::from_utf8_lossy(&bytes).replace("binary_little_endian", "ascii");
-        assert!(
-            Mesh::decode_ply(ascii.as_bytes())
-                .unwrap_err()
-                .contains("expected binary_little_endian")
+                .contains("follow the last PLY row")
         );
         assert!(
             Mesh::decode_ply(b"hello")
                 .unwrap_err()
-                .contains("end_header")
+                .contains("not a PLY file")
         );
+        let line = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+                    property float z\nelement face 1\nproperty list uchar int vertex_indices\n\
+                    end_header\n0 0 0\n1 1 1\n2 0 1\n";
+        assert!(
+            Mesh::decode_ply(line.as_bytes())
+                .unwrap_err()
+                .contains("face 0: a face of 2 vertices")
+        );
+    }
+
+    #[test]
+    fn ply_meshes_of_other_tools_are_read() {
+        // Ascii, double positions, normals, a quad and a uint index list.
+        let text = "ply\nformat ascii 1.0\nelement vertex 4\nproperty double x\n\
+                    property double y\nproperty double z\nproperty float nx\n\
+                    element face 1\nproperty list uchar uint vertex_index\nend_header\n\
+                    0 0 0 1\n1 0 0 1\n1 1 0 1\n0 1 0 1\n4 0 1 2 3\n";
+        let m = Mesh::decode_ply(text.as_bytes()).unwrap();
+        assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(m.vertices[2], [1.0, 1.0, 0.0]);
+        assert!((m.area() - 1.0).abs() < 1e-12);
+        // Big-endian, and no faces at all: a point set.
+        let mut b = b"ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float z\n\
+                      property float y\nproperty float x\nend_header\n"
+            .to_vec();
+        for v in [3f32, 2.0, 1.0] {
+            b.extend_from_slice(&v.to_be_bytes());
+        }
+        let m = Mesh::decode_ply(&b).unwrap();
+        assert_eq!((m.vertices, m.triangles.len()), (vec![[1.0, 2.0, 3.0]], 0));
     }
 }

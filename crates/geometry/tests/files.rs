@@ -101,7 +101,7 @@ fn invalid_meshes_and_files_are_errors() {
     assert!(err.to_string().contains("bad.ply"), "{err}");
 
     // A PLY whose face points past the vertices is refused on reading.
-    let mut bytes = octahedron().encode_ply();
+    let mut bytes = octahedron().encode_ply().unwrap();
     let n = bytes.len();
     bytes[n - 4..].copy_from_slice(&9i32.to_le_bytes());
     std::fs::write(&path, &bytes).unwrap();

@@ -45,6 +45,14 @@ pub enum ModelError {
     /// The SH layout is invalid.
     #[error("invalid spherical harmonics: {0}")]
     InvalidSh(String),
+    /// Plain Gaussians, or options for importing them, that do not fit
+    /// together.
+    #[error("invalid Gaussians: {0}")]
+    InvalidSplats(String),
+    /// PLY bytes that do not hold Gaussians or points (no file named yet:
+    /// [`crate::splats::read_ply`] reports [`ModelError::Format`]).
+    #[error("invalid PLY data: {0}")]
+    Ply(String),
     /// A model file could not be read or written.
     #[error("{}: {message}", .path.display())]
     Io {

@@ -15,6 +15,8 @@
 //!   replicated Gaussians of the paper (minus those that cannot be seen);
 //!   [`backward`] maps the rasterizer's gradients back onto every model
 //!   parameter, and [`parsimony`] is the sparsity term on the confidences.
+//! - [`splats`] turns Gaussians into the 3DGS PLY layout and back, so fits
+//!   start from and export to the files other 3DGS tools use.
 
 #![warn(missing_docs)]
 
@@ -24,6 +26,7 @@ mod knn;
 mod model;
 mod params;
 mod replicate;
+pub mod splats;
 
 pub use error::ModelError;
 pub use io::{MODEL_FORMAT_VERSION, MODEL_MAGIC, load_model, save_model};
@@ -34,3 +37,4 @@ pub use replicate::{
     ACTIVE_CONFIDENCE, ModelGrads, ReplicaCache, ReplicaMap, ReplicateOptions, backward, parsimony,
     replicate,
 };
+pub use splats::Splats;
