@@ -268,6 +268,35 @@ pub fn write_urdf(
     opts: &UrdfOptions,
 ) -> Result<UrdfExport> {
     screwsplat_run::pose::check_model(model)?;
+    let name = check_options(opts)?;
+    let checked = check_joints(model, joints)?;
+    let by_part = meshes_by_part(model, meshes)?;
+    let mut notes = Vec::new();
+    let links = plan_links(&by_part, &checked, &mut notes);
+    let xml = urdf_xml(name, &links, &checked, opts, &size_note(model, &by_part));
+
+    let mut mesh_files = Vec::new();
+    create_dir(&dir.join("meshes"))?;
+    for link in &links {
+        for (file, mesh) in &link.geometry {
+            let path = dir.join(mesh_path(file));
+            mesh.write_obj(&path)?;
+            mesh_files.push(path);
+        }
+    }
+    let urdf = dir.join(format!("{name}.urdf"));
+    write_atomic(&urdf, xml.as_bytes())?;
+    Ok(UrdfExport {
+        urdf,
+        meshes: mesh_files,
+        links: links.len(),
+        joints: checked.len(),
+        notes,
+    })
+}
+
+/// The robot name, after checking it and the limits.
+fn check_options(opts: &UrdfOptions) -> Result<&str> {
     let name = opts.name.trim();
     if name.is_empty() || name.contains(['/', '\\']) || name.starts_with('.') {
         return Err(ExportError::Options(format!(
@@ -282,7 +311,11 @@ pub fn write_urdf(
             )));
         }
     }
-    let checked = check_joints(model, joints)?;
+    Ok(name)
+}
+
+/// The mesh given for each part, if any, after checking each.
+fn meshes_by_part<'a>(model: &Model, meshes: &'a [PartMeshInput]) -> Result<Vec<Option<&'a Mesh>>> {
     let n_parts = model.gaussians.n_parts;
     let mut by_part: Vec<Option<&Mesh>> = vec![None; n_parts];
     for (k, m) in meshes.iter().enumerate() {
@@ -303,16 +336,35 @@ pub fn write_urdf(
             .map_err(|e| ExportError::Options(format!("mesh {k} (part {}): {e}", m.part)))?;
         by_part[m.part] = Some(&m.mesh);
     }
+    Ok(by_part)
+}
 
-    let mut notes = Vec::new();
+/// A link and the meshes it carries, in its own frame.
+struct Link {
+    name: String,
+    /// Mesh file stem and mesh.
+    geometry: Vec<(String, Mesh)>,
+}
+
+/// Where the mesh with file stem `file` goes, relative to the URDF.
+fn mesh_path(file: &str) -> String {
+    format!("meshes/{file}.obj")
+}
+
+/// `base_link` with the base and every part without a recovered joint,
+/// then one link per joint, its mesh moved into the joint's frame. What is
+/// missing is said in `notes`.
+fn plan_links(
+    by_part: &[Option<&Mesh>],
+    checked: &[Checked],
+    notes: &mut Vec<String>,
+) -> Vec<Link> {
     if checked.is_empty() {
         notes.push(
             "no recovered joints: the URDF has a single link, base_link, holding the whole object"
                 .to_string(),
         );
     }
-    // Links and the meshes they carry, in link frames.
-    let mut links: Vec<(String, Vec<(String, Mesh)>)> = Vec::new();
     let mut base_geometry = Vec::new();
     if let Some(m) = by_part[0] {
         base_geometry.push(("base_link".to_string(), m.clone()));
@@ -330,8 +382,11 @@ pub fn write_urdf(
     if base_geometry.is_empty() {
         notes.push("base_link has no mesh (none was given for the base)".into());
     }
-    links.push(("base_link".into(), base_geometry));
-    for c in &checked {
+    let mut links = vec![Link {
+        name: "base_link".into(),
+        geometry: base_geometry,
+    }];
+    for c in checked {
         let link = format!("part_{}", c.screw + 1);
         let geometry = match by_part[c.screw + 1] {
             Some(m) => vec![(link.clone(), shifted(m, c.origin))],
@@ -344,11 +399,17 @@ pub fn write_urdf(
                 Vec::new()
             }
         };
-        links.push((link, geometry));
+        links.push(Link {
+            name: link,
+            geometry,
+        });
     }
+    links
+}
 
-    // The object's size, from the meshes in the model frame (or the
-    // Gaussian centres when there are none).
+/// The object's size, from the meshes in the model frame (or the Gaussian
+/// centres when there are none), for the URDF's opening comment.
+fn size_note(model: &Model, by_part: &[Option<&Mesh>]) -> String {
     let world_points: Vec<[f32; 3]> = by_part
         .iter()
         .flatten()
@@ -359,7 +420,7 @@ pub fn write_urdf(
     } else {
         &world_points
     };
-    let size_note = match screwsplat_geometry::bounds_of(pts) {
+    match screwsplat_geometry::bounds_of(pts) {
         Some((lo, hi)) => {
             let e = hi - lo;
             format!(
@@ -378,8 +439,17 @@ pub fn write_urdf(
             )
         }
         None => "Object size: unknown (no mesh and no Gaussian).".into(),
-    };
+    }
+}
 
+/// The URDF document.
+fn urdf_xml(
+    name: &str,
+    links: &[Link],
+    checked: &[Checked],
+    opts: &UrdfOptions,
+    size_note: &str,
+) -> String {
     let mut x = String::new();
     let _ = writeln!(x, "<?xml version=\"1.0\"?>");
     let _ = writeln!(
@@ -401,16 +471,14 @@ pub fn write_urdf(
         opts.effort, opts.velocity
     );
     let _ = writeln!(x, "<robot name=\"{}\">", xml_attr(name));
-    let mut mesh_files = Vec::new();
-    let mut to_write = Vec::new();
-    for (link, geometry) in &links {
-        if geometry.is_empty() {
-            let _ = writeln!(x, "  <link name=\"{link}\"/>");
+    for link in links {
+        if link.geometry.is_empty() {
+            let _ = writeln!(x, "  <link name=\"{}\"/>", link.name);
             continue;
         }
-        let _ = writeln!(x, "  <link name=\"{link}\">");
-        for (file, mesh) in geometry {
-            let rel = format!("meshes/{file}.obj");
+        let _ = writeln!(x, "  <link name=\"{}\">", link.name);
+        for (file, _) in &link.geometry {
+            let rel = mesh_path(file);
             for tag in ["visual", "collision"] {
                 let _ = writeln!(x, "    <{tag}>");
                 let _ = writeln!(x, "      <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>");
@@ -419,12 +487,10 @@ pub fn write_urdf(
                 let _ = writeln!(x, "      </geometry>");
                 let _ = writeln!(x, "    </{tag}>");
             }
-            mesh_files.push(dir.join(&rel));
-            to_write.push((dir.join(&rel), mesh));
         }
         let _ = writeln!(x, "  </link>");
     }
-    for c in &checked {
+    for c in checked {
         let values: Vec<String> = c.angles.iter().map(|v| format!("{v:.6}")).collect();
         let _ = writeln!(
             x,
@@ -453,20 +519,7 @@ pub fn write_urdf(
         let _ = writeln!(x, "  </joint>");
     }
     let _ = writeln!(x, "</robot>");
-
-    create_dir(&dir.join("meshes"))?;
-    for (path, mesh) in &to_write {
-        mesh.write_obj(path)?;
-    }
-    let urdf = dir.join(format!("{name}.urdf"));
-    write_atomic(&urdf, x.as_bytes())?;
-    Ok(UrdfExport {
-        urdf,
-        meshes: mesh_files,
-        links: links.len(),
-        joints: checked.len(),
-        notes,
-    })
+    x
 }
 
 #[cfg(test)]

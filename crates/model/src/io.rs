@@ -269,7 +269,70 @@ fn write_f32s(w: &mut impl Write, xs: &[f32]) -> io::Result<()> {
 /// finiteness of every value. Errors name the file.
 pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError> {
     let bytes = std::fs::read(path).map_err(|e| io_error(path, "cannot read", &e))?;
-    let (version, header_len) = read_prefix(path, &bytes)?;
+    let (header, header_end) = read_header(path, &bytes)?;
+    let count = |name: &str, v: u64| {
+        usize::try_from(v).map_err(|_| format_error(path, format!("{name} {v} is too large")))
+    };
+    let n = count("n_gaussians", header.n_gaussians)?;
+    let sh_coeffs = count("sh_coeffs", header.sh_coeffs)?;
+    let n_parts = count("n_parts", header.n_parts)?;
+    check_structure(
+        sh_coeffs,
+        n_parts,
+        header.sh_degree,
+        &header.screws,
+        &header.angles,
+    )
+    .map_err(|e| invalid(path, e))?;
+    check_arrays(
+        path,
+        &header.arrays,
+        n,
+        sh_coeffs,
+        n_parts,
+        header.screws.len(),
+    )?;
+    let slices = tensor_slices(
+        path,
+        &bytes,
+        header_end,
+        n,
+        sh_coeffs,
+        n_parts,
+        header.screws.len(),
+    )?;
+    let f32s = |b: &[u8]| -> Vec<f32> {
+        b.as_chunks::<4>()
+            .0
+            .iter()
+            .map(|c| f32::from_le_bytes(*c))
+            .collect()
+    };
+    let gaussians = PartGaussians {
+        means: f32s(slices[0]).as_chunks::<3>().0.to_vec(),
+        quats: f32s(slices[1]).as_chunks::<4>().0.to_vec(),
+        log_scales: f32s(slices[2]).as_chunks::<3>().0.to_vec(),
+        opacity_logits: f32s(slices[3]),
+        sh: f32s(slices[4]),
+        sh_coeffs,
+        part_logits: f32s(slices[5]),
+        n_parts,
+    };
+    let mut screws = header.screws;
+    set_screw_axes(path, &mut screws, slices[6])?;
+    let model = Model {
+        gaussians,
+        screws,
+        angles: header.angles,
+        sh_degree: header.sh_degree,
+    };
+    check_model(&model).map_err(|e| invalid(path, e))?;
+    Ok((model, header.extra))
+}
+
+/// The JSON header, checked against the preamble, and where it ends.
+fn read_header(path: &Path, bytes: &[u8]) -> Result<(Header, usize), ModelError> {
+    let (version, header_len) = read_prefix(path, bytes)?;
     let header_end = PREFIX_LEN
         .checked_add(header_len)
         .filter(|&end| end <= bytes.len())
@@ -282,7 +345,8 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
                 ),
             )
         })?;
-    let header: Header = serde_json::from_slice(&bytes[PREFIX_LEN..header_end])
+    let text = &bytes[PREFIX_LEN..header_end];
+    let header: Header = serde_json::from_slice(text)
         .map_err(|e| format_error(path, format!("invalid JSON header: {e}")))?;
     if header.format != FORMAT_NAME {
         return Err(format_error(
@@ -305,7 +369,7 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
     if version >= 3 {
         // From version 3 on the map is recorded; its serde default (the
         // official map, for version 2) must not stand in for a lost field.
-        let raw: serde_json::Value = serde_json::from_slice(&bytes[PREFIX_LEN..header_end])
+        let raw: serde_json::Value = serde_json::from_slice(text)
             .map_err(|e| format_error(path, format!("invalid JSON header: {e}")))?;
         if raw["angles"].get("map").is_none() {
             return Err(format_error(
@@ -314,41 +378,50 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
             ));
         }
     }
-    let count = |name: &str, v: u64| {
-        usize::try_from(v).map_err(|_| format_error(path, format!("{name} {v} is too large")))
-    };
-    let n = count("n_gaussians", header.n_gaussians)?;
-    let sh_coeffs = count("sh_coeffs", header.sh_coeffs)?;
-    let n_parts = count("n_parts", header.n_parts)?;
-    let n_screws = header.screws.len();
-    check_structure(
-        sh_coeffs,
-        n_parts,
-        header.sh_degree,
-        &header.screws,
-        &header.angles,
-    )
-    .map_err(|e| invalid(path, e))?;
-    let expected = array_infos(n, sh_coeffs, n_parts, n_screws);
-    if header.arrays != expected {
-        let names = |a: &[ArrayInfo]| {
-            a.iter()
-                .map(|i| format!("{} {} {:?}", i.name, i.dtype, i.shape))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        return Err(format_error(
-            path,
-            format!(
-                "header lists the arrays [{}], but its counts need [{}]",
-                names(&header.arrays),
-                names(&expected)
-            ),
-        ));
-    }
+    Ok((header, header_end))
+}
 
-    // Slice every tensor before decoding any, so that a short file is
-    // reported before anything large is allocated.
+/// Refuses a header whose array table does not match its counts.
+fn check_arrays(
+    path: &Path,
+    arrays: &[ArrayInfo],
+    n: usize,
+    sh_coeffs: usize,
+    n_parts: usize,
+    n_screws: usize,
+) -> Result<(), ModelError> {
+    let expected = array_infos(n, sh_coeffs, n_parts, n_screws);
+    if arrays == expected {
+        return Ok(());
+    }
+    let names = |a: &[ArrayInfo]| {
+        a.iter()
+            .map(|i| format!("{} {} {:?}", i.name, i.dtype, i.shape))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    Err(format_error(
+        path,
+        format!(
+            "header lists the arrays [{}], but its counts need [{}]",
+            names(arrays),
+            names(&expected)
+        ),
+    ))
+}
+
+/// The bytes of every tensor, in [`layout`] order. All are sliced before
+/// any is decoded, so a short file is reported before anything large is
+/// allocated.
+fn tensor_slices<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+    header_end: usize,
+    n: usize,
+    sh_coeffs: usize,
+    n_parts: usize,
+    n_screws: usize,
+) -> Result<Vec<&'a [u8]>, ModelError> {
     let mut rest = &bytes[header_end..];
     let mut offset = header_end;
     let mut slices = Vec::with_capacity(7);
@@ -381,26 +454,13 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
             ),
         ));
     }
+    Ok(slices)
+}
 
-    let f32s = |b: &[u8]| -> Vec<f32> {
-        b.as_chunks::<4>()
-            .0
-            .iter()
-            .map(|c| f32::from_le_bytes(*c))
-            .collect()
-    };
-    let gaussians = PartGaussians {
-        means: f32s(slices[0]).as_chunks::<3>().0.to_vec(),
-        quats: f32s(slices[1]).as_chunks::<4>().0.to_vec(),
-        log_scales: f32s(slices[2]).as_chunks::<3>().0.to_vec(),
-        opacity_logits: f32s(slices[3]),
-        sh: f32s(slices[4]),
-        sh_coeffs,
-        part_logits: f32s(slices[5]),
-        n_parts,
-    };
-    let mut screws = header.screws;
-    let axes: Vec<f64> = slices[6]
+/// Sets each screw's raw axis to tensor `screw_axes`, after checking that
+/// the header's copy agrees with it.
+fn set_screw_axes(path: &Path, screws: &mut Screws, axes: &[u8]) -> Result<(), ModelError> {
+    let axes: Vec<f64> = axes
         .as_chunks::<8>()
         .0
         .iter()
@@ -427,14 +487,7 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
         s.dir.copy_from_slice(&a[..3]);
         s.point.copy_from_slice(&a[3..]);
     }
-    let model = Model {
-        gaussians,
-        screws,
-        angles: header.angles,
-        sh_degree: header.sh_degree,
-    };
-    check_model(&model).map_err(|e| invalid(path, e))?;
-    Ok((model, header.extra))
+    Ok(())
 }
 
 /// Checks magic and version; returns the version and the header length.
