@@ -85,21 +85,27 @@ type ConfigRef = (String, Option<Vec<f64>>);
 /// Whether `dir` looks like an official root: `train/<n>/intrinsic.npy` or
 /// `<n>/intrinsic.npy` for some number `n`.
 pub fn looks_official(dir: &Path) -> bool {
-    let numbered = |d: &Path| numbered_folders(d).map(|v| !v.is_empty()).unwrap_or(false);
+    let numbered = |d: &Path| {
+        numbered_folders(d)
+            .map(|v| v.iter().any(|(_, has_k)| *has_k))
+            .unwrap_or(false)
+    };
     numbered(&dir.join("train")) || numbered(dir)
 }
 
-/// Numbered sub-folders holding `intrinsic.npy`, in numeric order.
-fn numbered_folders(dir: &Path) -> Result<Vec<String>, DataError> {
-    let mut out: Vec<(u64, String)> = list_dir(dir)?
+/// Numbered sub-folders in numeric order, each with whether it holds
+/// `intrinsic.npy`.
+fn numbered_folders(dir: &Path) -> Result<Vec<(String, bool)>, DataError> {
+    let mut out: Vec<(u64, String, bool)> = list_dir(dir)?
         .into_iter()
         .filter_map(|(name, is_dir)| {
             let n = name.parse::<u64>().ok()?;
-            (is_dir && dir.join(&name).join("intrinsic.npy").is_file()).then_some((n, name))
+            let has_k = dir.join(&name).join("intrinsic.npy").is_file();
+            is_dir.then_some((n, name, has_k))
         })
         .collect();
     out.sort();
-    Ok(out.into_iter().map(|(_, n)| n).collect())
+    Ok(out.into_iter().map(|(_, n, k)| (n, k)).collect())
 }
 
 /// Names of the entries of a folder with whether each is a folder.
@@ -301,7 +307,22 @@ fn scan_train(root: &Path) -> Result<Vec<ConfigRef>, DataError> {
     } else {
         (root.to_path_buf(), "")
     };
-    let names = numbered_folders(&base)?;
+    let folders = numbered_folders(&base)?;
+    if folders.iter().any(|(_, has_k)| *has_k) {
+        // Every numbered folder is a configuration: one that cannot be
+        // read must not silently drop out of the fit.
+        for (name, has_k) in &folders {
+            let folder = base.join(name);
+            std::fs::read_dir(&folder).map_err(|e| DataError::io(&folder, e))?;
+            if !has_k {
+                return Err(DataError::missing(
+                    folder.join("intrinsic.npy"),
+                    &format!("configuration folder {prefix}{name} has no camera matrix"),
+                ));
+            }
+        }
+    }
+    let names: Vec<String> = folders.into_iter().map(|(n, _)| n).collect();
     if names.is_empty() {
         return Err(DataError::invalid(
             &base,

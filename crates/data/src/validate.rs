@@ -10,6 +10,12 @@ use std::path::{Path, PathBuf};
 /// How far from 1 the length of a ground-truth axis may be.
 const AXIS_TOLERANCE: f64 = 1e-6;
 
+/// Farthest a camera centre may be from the origin along any axis, in
+/// scene units. Object
+/// captures sit within metres (or, normalised, units) of it; a pose beyond
+/// this is a broken file, and would only turn into overflow downstream.
+pub const MAX_CAMERA_DISTANCE: f64 = 1e6;
+
 /// Where each part of a dataset came from, so that errors name the file.
 pub(crate) struct Origins {
     /// Folder (or file) per training configuration.
@@ -185,6 +191,14 @@ fn check_configuration(c: &Configuration, path: &Path, n_joints: usize) -> Resul
             return Err(at("camera pose is not finite".into()));
         }
         check_rotation(&pose.rotation).map_err(|e| at(format!("camera pose is not rigid: {e}")))?;
+        // The largest coordinate, since the length of such a centre overflows.
+        let far = f.camera.center().abs().max_element();
+        if far.is_nan() || far > MAX_CAMERA_DISTANCE {
+            return Err(at(format!(
+                "the camera centre lies {far:.3e} scene units from the origin along an axis, \
+                 farther than {MAX_CAMERA_DISTANCE:.0e}: the pose is taken for broken"
+            )));
+        }
     }
     Ok(())
 }

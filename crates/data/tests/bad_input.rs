@@ -92,6 +92,20 @@ fn missing_folders_and_files() {
         &["train/1/intrinsic.npy", "not found"],
     );
 
+    // Without gt.json to list them, the numbered folders are the
+    // configurations: one without its camera matrix is an error, not skipped.
+    let (_t, dir) = official();
+    std::fs::remove_file(dir.join("gt.json")).unwrap();
+    std::fs::remove_file(dir.join("train/1/intrinsic.npy")).unwrap();
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &[
+            "train/1/intrinsic.npy",
+            "not found",
+            "configuration folder train/1",
+        ],
+    );
+
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     let err = expect_err(read_dataset(&empty));
@@ -265,6 +279,29 @@ fn cameras_that_are_not_rigid() {
     assert_mentions(
         &expect_err(read_dataset(&dir)),
         &["eval/0.5/transforms.json", "frame 0", "bottom row"],
+    );
+
+    // Finite but absurd translations, in both kinds of file.
+    let (_t, dir) = ours();
+    edit_json(&dir.join("train/1/transforms.json"), |v| {
+        v["frames"][2]["transform_matrix"][0][3] = json!(1e30)
+    });
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &["train/1", "image_002", "1.000e30 scene units", "broken"],
+    );
+    let (_t, dir) = official();
+    let mut m: Vec<f64> = screwsplat_math::Rigid::IDENTITY
+        .to_rows()
+        .iter()
+        .flatten()
+        .copied()
+        .collect();
+    m[11] = 1e300;
+    npy(&dir.join("train/0/extrinsics/image_001.npy"), vec![4, 4], m);
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &["train/0", "image_001", "1.000e300 scene units"],
     );
 
     // JSON cannot carry NaN, .npy can.
