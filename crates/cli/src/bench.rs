@@ -48,10 +48,10 @@ pub struct BenchArgs {
     #[arg(long)]
     pub no_geometry: bool,
     /// Depth resolution for meshing.
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, default_value_t = 640, value_parser = crate::args::side)]
     pub mesh_width: u32,
     /// Depth height for meshing.
-    #[arg(long, default_value_t = 480)]
+    #[arg(long, default_value_t = 480, value_parser = crate::args::side)]
     pub mesh_height: u32,
     #[command(flatten)]
     pub train: screwsplat_train::TrainConfig,

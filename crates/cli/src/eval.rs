@@ -25,10 +25,10 @@ pub struct EvalArgs {
     #[arg(long)]
     pub no_appearance: bool,
     /// Depth resolution for meshing (the protocol's 640x480 by default).
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, default_value_t = 640, value_parser = crate::args::side)]
     pub mesh_width: u32,
     /// Depth height for meshing.
-    #[arg(long, default_value_t = 480)]
+    #[arg(long, default_value_t = 480, value_parser = crate::args::side)]
     pub mesh_height: u32,
 }
 

@@ -33,10 +33,10 @@ pub struct ExportArgs {
     #[arg(long)]
     pub config: Option<usize>,
     /// Depth resolution for the part meshes.
-    #[arg(long, default_value_t = 320)]
+    #[arg(long, default_value_t = 320, value_parser = crate::args::side)]
     pub mesh_width: u32,
     /// Depth height for the part meshes.
-    #[arg(long, default_value_t = 240)]
+    #[arg(long, default_value_t = 240, value_parser = crate::args::side)]
     pub mesh_height: u32,
 }
 

@@ -47,10 +47,10 @@ pub struct GoalArgs {
     #[arg(long, value_enum, default_value_t = GoalLoss::Directional)]
     pub loss: GoalLoss,
     /// Objective evaluations of the Bayesian optimisation.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = crate::args::count(1, 100_000))]
     pub calls: usize,
-    /// Of which random at the start.
-    #[arg(long, default_value_t = 10)]
+    /// Of which random at the start (at most --calls).
+    #[arg(long, default_value_t = 10, value_parser = crate::args::count(1, 100_000))]
     pub initial: usize,
     /// Seed of the optimisation.
     #[arg(long, default_value_t = 0)]
@@ -129,6 +129,13 @@ pub fn choose(
 
 /// Runs `goal`.
 pub fn goal(a: &GoalArgs) -> Result<()> {
+    if a.initial > a.calls {
+        bail!(
+            "--initial {} is more than --calls {}: the random start is part of the calls",
+            a.initial,
+            a.calls
+        );
+    }
     let (model, report) = load_run(&a.run)?;
     if report.joints.is_empty() {
         bail!("the model has no recovered joint: there is nothing to move");
@@ -184,8 +191,8 @@ pub fn goal(a: &GoalArgs) -> Result<()> {
         },
         &bounds,
         &BoOptions {
-            n_calls: a.calls.max(1),
-            n_initial_points: a.initial.clamp(1, a.calls.max(1)),
+            n_calls: a.calls,
+            n_initial_points: a.initial,
             seed: a.seed,
             ..BoOptions::default()
         },

@@ -15,6 +15,7 @@ use screwsplat_synth::{
 use screwsplat_train::{FitOptions, TrainConfig};
 use std::path::{Path, PathBuf};
 
+mod args;
 mod bench;
 mod estimate;
 mod eval;
@@ -30,7 +31,7 @@ mod run_files;
 #[command(name = "screwsplat", version, about, long_about = None)]
 struct Cli {
     /// Worker threads (default: all cores).
-    #[arg(long, global = true)]
+    #[arg(long, global = true, value_parser = args::threads)]
     threads: Option<usize>,
     /// No progress bars; only results and errors.
     #[arg(long, short, global = true)]
@@ -121,10 +122,10 @@ struct SynthArgs {
     #[arg(long)]
     out: PathBuf,
     /// Image width (intrinsics scale with it).
-    #[arg(long, default_value_t = 640)]
+    #[arg(long, default_value_t = 640, value_parser = args::side)]
     width: u32,
     /// Image height.
-    #[arg(long, default_value_t = 480)]
+    #[arg(long, default_value_t = 480, value_parser = args::side)]
     height: u32,
     /// Number of training configurations.
     #[arg(long, default_value_t = 5)]
@@ -136,10 +137,10 @@ struct SynthArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Number of rig cameras (evenly chosen among the paper's 48).
-    #[arg(long)]
+    #[arg(long, value_parser = args::count(1, screwsplat_math::rig::PAPER_RIG_VIEWS))]
     views: Option<usize>,
-    /// Supersampling per axis for anti-aliasing (odd).
-    #[arg(long, default_value_t = 3)]
+    /// Supersampling per axis for anti-aliasing (odd, 1 to 15).
+    #[arg(long, default_value_t = 3, value_parser = args::odd_supersample)]
     supersample: u32,
     /// Surface samples per part and configuration.
     #[arg(long, default_value_t = 2048)]
@@ -169,7 +170,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     if let Some(t) = cli.threads {
         rayon::ThreadPoolBuilder::new()
-            .num_threads(t.max(1))
+            .num_threads(t)
             .build_global()
             .context("cannot configure the thread pool")?;
     }

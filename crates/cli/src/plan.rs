@@ -27,7 +27,7 @@ pub struct PlanArgs {
     #[arg(long, default_value = "-0.6,0,-0.2,0", allow_hyphen_values = true)]
     pub base_pose: String,
     /// Waypoints, both ends included.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = crate::args::count(2, 100_000))]
     pub waypoints: usize,
     /// Approach offset before the start, in joint units (default 0.1 rad or 0.03 m).
     #[arg(long)]
@@ -38,6 +38,10 @@ pub struct PlanArgs {
     /// Output JSON file; the picture goes beside it as `<stem>.png`.
     #[arg(long)]
     pub out: PathBuf,
+    /// Plan even where --from or --to lies outside the joint's recovered
+    /// limits (the range seen in training, beyond which the model is a guess).
+    #[arg(long)]
+    pub allow_outside_limits: bool,
 }
 
 /// Parses `x,y,z[,yaw_degrees]` into a base pose.
@@ -71,6 +75,23 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
     if !a.from.is_finite() || !a.to.is_finite() {
         bail!("--from and --to must be finite numbers");
     }
+    let png_path = a.out.with_extension("png");
+    if png_path == a.out {
+        bail!(
+            "--out {} is the JSON file and the picture would overwrite it: give a .json name",
+            a.out.display()
+        );
+    }
+    let [lo, hi] = joint.limits;
+    for (flag, v) in [("--from", a.from), ("--to", a.to)] {
+        if !(lo..=hi).contains(&v) && !a.allow_outside_limits {
+            bail!(
+                "{flag} {v} lies outside joint {}'s recovered limits [{lo:.4}, {hi:.4}]; \
+                 pass --allow-outside-limits to plan there anyway",
+                a.joint
+            );
+        }
+    }
     let j = joint.screw;
     let screw = model.screws.screw(j);
     // The part's Gaussians, at the model's reference pose (all values 0).
@@ -83,7 +104,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
     let aff = affordance(&points, &screw, base.translation)
         .with_context(|| format!("joint {}: no affordance point", a.joint))?;
     let opts = TrajectoryOptions {
-        waypoints: a.waypoints.max(2),
+        waypoints: a.waypoints,
         approach_offset: a.approach,
         ..TrajectoryOptions::default()
     };
@@ -153,7 +174,6 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         1,
         [0, 0, 0, 255],
     );
-    let png_path = a.out.with_extension("png");
     let mut png = Vec::new();
     canvas
         .image

@@ -47,7 +47,7 @@ pub struct RenderArgs {
     #[arg(long)]
     pub gif: Option<PathBuf>,
     /// Frames per sweep.
-    #[arg(long, default_value_t = 24)]
+    #[arg(long, default_value_t = 24, value_parser = crate::args::count(2, 10_000))]
     pub frames: usize,
 }
 
@@ -122,7 +122,7 @@ pub fn render(a: &RenderArgs) -> Result<()> {
             (None, false) => bail!("--gif needs --sweep J or --all"),
         };
         let mut opts = screwsplat_export::AnimOptions::new(cam);
-        opts.frames = a.frames.max(2);
+        opts.frames = a.frames;
         opts.fixed = match &pose {
             Pose::Values(v) => screwsplat_export::FixedPose::Values(v.to_vec()),
             Pose::Config(k) => screwsplat_export::FixedPose::Config(*k),

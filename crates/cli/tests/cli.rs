@@ -74,6 +74,74 @@ fn errors_are_clear() {
     assert!(!ok && err.contains("/no/such/dataset"), "{err}");
     let (ok, _, err) = screwsplat(&["synth", "teapot", "--out", "x"]);
     assert!(!ok && err.contains("laptop"), "{err}");
+    // Out-of-range counts are refused by the parser, naming the range,
+    // before any work: none is clamped in silence.
+    for (args, expect) in [
+        (
+            &["synth", "laptop", "--out", "x", "--views", "0"][..],
+            "0 is outside 1..=48",
+        ),
+        (
+            &["synth", "laptop", "--out", "x", "--views", "100"],
+            "100 is outside 1..=48",
+        ),
+        (
+            &["synth", "laptop", "--out", "x", "--supersample", "2"],
+            "must be odd",
+        ),
+        (
+            &["synth", "laptop", "--out", "x", "--width", "0"],
+            "0 is outside 1..=16384",
+        ),
+        (&["--threads", "10000", "info", "x"], "per core"),
+        (
+            &[
+                "plan",
+                "r",
+                "--joint",
+                "0",
+                "--from",
+                "0",
+                "--to",
+                "1",
+                "--out",
+                "p.json",
+                "--waypoints",
+                "0",
+            ],
+            "0 is outside 2..=100000",
+        ),
+        (
+            &["render", "r", "--gif", "a.gif", "--all", "--frames", "0"],
+            "0 is outside 2..=10000",
+        ),
+        (
+            &["eval", "r", "--gt", "d", "--mesh-width", "0"],
+            "0 is outside 1..=16384",
+        ),
+        (
+            &["export", "r", "--meshes", "m", "--mesh-height", "0"],
+            "0 is outside 1..=16384",
+        ),
+        (
+            &[
+                "goal",
+                "r",
+                "--prompt",
+                "open",
+                "--clip-weights",
+                "w",
+                "--out",
+                "g.json",
+                "--calls",
+                "0",
+            ],
+            "0 is outside 1..=100000",
+        ),
+    ] {
+        let (ok, _, err) = screwsplat(args);
+        assert!(!ok && err.contains(expect), "{args:?}: {err}");
+    }
     for (flag, bad) in [("--refit-steps", "100001"), ("--split-gain", "-1")] {
         let arg = format!("{flag}={bad}");
         let (ok, _, err) = screwsplat(&["fit", "/no/such/dataset", "--out", "x", &arg]);

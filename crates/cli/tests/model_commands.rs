@@ -158,6 +158,30 @@ fn plan_follows_the_screw_and_refuses_bad_requests() {
         out_s,
     ]);
     assert!(!ok && err.contains("--base-pose"), "{err}");
+    // Outside the recovered limits [0, 0.8] only on request.
+    let (ok, _, err) = screwsplat(&[
+        "plan", run, "--joint", "0", "--from", "0", "--to", "1.5", "--out", out_s,
+    ]);
+    assert!(
+        !ok && err.contains("--to 1.5 lies outside joint 0's recovered limits [0.0000, 0.8000]")
+            && err.contains("--allow-outside-limits"),
+        "{err}"
+    );
+    // The picture goes beside the JSON, never over it.
+    let png = dir.path().join("plan.png");
+    let (ok, _, err) = screwsplat(&[
+        "plan",
+        run,
+        "--joint",
+        "0",
+        "--from",
+        "0",
+        "--to",
+        "0.5",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("give a .json name"), "{err}");
 }
 
 /// Renders the hand-built model with its lid at `value` from a few rig

@@ -66,6 +66,9 @@ impl RigSpec {
     }
 }
 
+/// Cameras in the paper's rig.
+pub const PAPER_RIG_VIEWS: usize = 48;
+
 /// The paper's 48 cameras at `width` x `height`.
 pub fn paper_rig(width: u32, height: u32) -> Vec<Camera> {
     RigSpec::PAPER.cameras(width, height)
@@ -78,6 +81,7 @@ mod tests {
     #[test]
     fn matches_official_camera_zero_and_thirteen() {
         let cams = paper_rig(160, 120);
+        assert_eq!(cams.len(), PAPER_RIG_VIEWS);
         assert_eq!(cams.len(), 48);
         let r = cams[0].world_to_camera.rotation.transpose(); // rows as columns
         // Values read from the official sample's extrinsics/image_000.npy.
