@@ -122,19 +122,67 @@ pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
         .map_err(|e| RunError::Model(format!("cannot load {}: {e}", p.model.display())))?
         .0;
     let report = read_report(&p.report)?;
-    for j in &report.joints {
-        if j.screw >= model.screws.len() {
-            return Err(RunError::Format {
-                path: p.report.clone(),
-                message: format!(
-                    "names screw {} but the model has {}",
-                    j.screw,
-                    model.screws.len()
-                ),
-            });
+    check_agreement(&model, &report).map_err(|message| RunError::Format {
+        path: p.report.clone(),
+        message: format!("{message}; it does not describe {}", p.model.display()),
+    })?;
+    Ok((model, report))
+}
+
+/// Relative tolerance on joint values between a report and its model (the
+/// report prints them in f64 from the model's f32 parameters).
+const VALUE_TOLERANCE: f64 = 1e-6;
+
+/// Whether `report` describes `model`: its format, configuration count,
+/// and each joint's screw, kind and values.
+fn check_agreement(model: &Model, report: &RunReport) -> std::result::Result<(), String> {
+    // An empty format is a hand-written report, which is read leniently.
+    if !report.format.is_empty() && report.format != REPORT_FORMAT {
+        return Err(format!(
+            "report format {:?}, but this build reads {REPORT_FORMAT:?}",
+            report.format
+        ));
+    }
+    let n_configs = model.n_configs();
+    if !report.configurations.is_empty() && report.configurations.len() != n_configs {
+        return Err(format!(
+            "{} configurations, but the model has {n_configs}",
+            report.configurations.len()
+        ));
+    }
+    for (i, j) in report.joints.iter().enumerate() {
+        let n_screws = model.screws.len();
+        if j.screw >= n_screws {
+            return Err(format!(
+                "joint {i} names screw {} but the model has {n_screws}",
+                j.screw
+            ));
+        }
+        let kind = model.screws.screw(j.screw).kind;
+        if j.kind != kind {
+            return Err(format!(
+                "joint {i} is {} but screw {} is {kind}",
+                j.kind, j.screw
+            ));
+        }
+        if j.angles.len() != n_configs {
+            return Err(format!(
+                "joint {i} has {} values for {n_configs} configurations",
+                j.angles.len()
+            ));
+        }
+        for (k, &v) in j.angles.iter().enumerate() {
+            let m = model.angles.angle(k, j.screw);
+            // Written so that NaN counts as disagreement.
+            let close = (v - m).abs() <= VALUE_TOLERANCE * (1.0 + m.abs());
+            if !close {
+                return Err(format!(
+                    "joint {i} has value {v} in configuration {k}, the model {m}"
+                ));
+            }
         }
     }
-    Ok((model, report))
+    Ok(())
 }
 
 /// Opacity-weighted centre of the model's Gaussians (the origin when every
@@ -255,5 +303,81 @@ mod tests {
         let text = serde_json::to_string(&r).unwrap();
         assert!(text.contains("\"type\":\"revolute\""), "{text}");
         assert_eq!(serde_json::from_str::<RunReport>(&text).unwrap(), r);
+    }
+
+    /// A fitted run on disk: 50 Gaussians, one revolute and one prismatic
+    /// screw, three configurations, and the report the fit would write.
+    fn run_on_disk(dir: &Path) -> (Model, RunReport) {
+        let mut m = Model::init(50, 0.2, 1, 1, 3, 1, 7);
+        m.angles.set_angle(1, 0, 0.5);
+        m.angles.set_angle(2, 1, 0.05);
+        screwsplat_model::save_model(&dir.join("model.ssm"), &m, &serde_json::json!({})).unwrap();
+        let report = RunReport {
+            format: REPORT_FORMAT.into(),
+            joints: joints(&m, 0.1),
+            configurations: vec!["a".into(), "b".into(), "c".into()],
+            iterations: 10,
+            seconds: 1.0,
+            peak_memory_mib: 1.0,
+            final_loss: 0.1,
+            train_psnr: 20.0,
+            gaussians: 50,
+            base_gaussians: 10,
+            steps_per_second: BTreeMap::new(),
+            threads: 1,
+            dataset: "d".into(),
+            extra: serde_json::Value::Null,
+        };
+        (m, report)
+    }
+
+    #[test]
+    fn a_report_of_another_run_or_format_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (_, good) = run_on_disk(dir.path());
+        assert_eq!(good.joints.len(), 2);
+        let write = |r: &RunReport| {
+            std::fs::write(
+                dir.path().join("report.json"),
+                serde_json::to_vec(r).unwrap(),
+            )
+            .unwrap()
+        };
+        write(&good);
+        assert_eq!(load_run(dir.path()).unwrap().1, good);
+        type Edit = Box<dyn Fn(&mut RunReport)>;
+        let cases: Vec<(Edit, &str)> = vec![
+            (
+                Box::new(|r| r.format = "screwsplat-report/2".into()),
+                "report format \"screwsplat-report/2\"",
+            ),
+            (
+                Box::new(|r| r.configurations.pop().map(drop).unwrap_or(())),
+                "2 configurations, but the model has 3",
+            ),
+            (
+                Box::new(|r| r.joints[0].screw = 5),
+                "joint 0 names screw 5 but the model has 2",
+            ),
+            (
+                Box::new(|r| r.joints[1].kind = JointKind::Revolute),
+                "joint 1 is revolute but screw",
+            ),
+            (
+                Box::new(|r| r.joints[0].angles.truncate(2)),
+                "joint 0 has 2 values for 3 configurations",
+            ),
+            (
+                Box::new(|r| r.joints[0].angles[1] += 0.01),
+                "in configuration 1, the model",
+            ),
+        ];
+        for (edit, expect) in cases {
+            let mut r = good.clone();
+            edit(&mut r);
+            write(&r);
+            let e = load_run(dir.path()).unwrap_err().to_string();
+            assert!(e.contains(expect) && e.contains("does not describe"), "{e}");
+        }
     }
 }
