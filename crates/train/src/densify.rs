@@ -485,7 +485,8 @@ pub fn reset_opacity(model: &mut Model, opt: &mut ModelOptimizer, max_opacity: f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::adam::{Frozen, Grads, LearningRates};
+    use crate::grads::Grads;
+    use crate::schedule::{Frozen, LearningRates};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use screwsplat_math::Screw;

@@ -1,11 +1,13 @@
 //! The training loop: the official schedule over a dataset, with
 //! checkpoints, a log of curves and NaN detection.
 
-use crate::adam::{Frozen, Grads, Group, LearningRates, ModelOptimizer};
+use crate::adam::{Group, ModelOptimizer};
 use crate::config::{Schedule, Spawn, TrainConfig};
 use crate::densify::{DensifyConfig, DensifyStats, densify_and_prune, reset_opacity};
+use crate::grads::Grads;
 use crate::log::LogRecord;
 use crate::report::WEAK_FOLD_COST;
+use crate::schedule::{Frozen, LearningRates};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;

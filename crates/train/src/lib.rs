@@ -9,10 +9,13 @@ pub mod config;
 pub mod densify;
 pub mod fit;
 pub mod fold;
+pub mod grads;
 pub mod log;
+pub mod optimizer_state;
 pub mod report;
 pub mod retype;
 pub mod run;
+pub mod schedule;
 pub mod split;
 
 pub use config::{Preset, Schedule, Spawn, TrainConfig};

@@ -84,7 +84,7 @@ fn save_checkpoint(
     meta: &CheckpointMeta,
 ) -> Result<(), TrainError> {
     let p = RunPaths::new(dir);
-    crate::adam::save_state(&p.optimizer, &t.optimizer, &t.stats)
+    crate::optimizer_state::save_state(&p.optimizer, &t.optimizer, &t.stats)
         .map_err(|e| io_err(&p.optimizer, e))?;
     let extra = serde_json::json!({
         "step": t.step,
@@ -109,7 +109,7 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
     let p = RunPaths::new(dir);
     let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
     let (opt, stats): (ModelOptimizer, DensifyStats) =
-        crate::adam::load_state(&p.optimizer).map_err(|e| io_err(&p.optimizer, e))?;
+        crate::optimizer_state::load_state(&p.optimizer).map_err(|e| io_err(&p.optimizer, e))?;
     if model.n_configs() != t.dataset.configurations.len() {
         return Err(TrainError::Dataset(format!(
             "the checkpoint {} has {} configurations but the dataset has {}",
