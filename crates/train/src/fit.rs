@@ -8,6 +8,7 @@ use crate::grads::Grads;
 use crate::log::LogRecord;
 use crate::report::WEAK_FOLD_COST;
 use crate::schedule::{Frozen, LearningRates};
+use crate::target::target_rgb;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -147,18 +148,6 @@ fn rng_for(seed: u64, purpose: u64, index: u64) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed ^ purpose.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     r.set_stream(index);
     r
-}
-
-/// The image of a frame composited over white, `[y][x][c]` in `[0, 1]`.
-pub(crate) fn target_rgb(img: &image::RgbaImage) -> Vec<f32> {
-    let mut out = Vec::with_capacity((img.width() * img.height() * 3) as usize);
-    for p in img.pixels() {
-        let a = p.0[3] as f32 / 255.0;
-        for c in 0..3 {
-            out.push(p.0[c] as f32 / 255.0 * a + (1.0 - a));
-        }
-    }
-    out
 }
 
 impl<'a> Trainer<'a> {

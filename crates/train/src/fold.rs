@@ -17,7 +17,7 @@
 //! all), the cheapest fold is applied when its relative loss
 //! increase is below a tolerance, and this repeats until no fold is cheap.
 
-use crate::fit::target_rgb;
+use crate::target::target_rgb;
 use screwsplat_data::Dataset;
 use screwsplat_math::JointKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};

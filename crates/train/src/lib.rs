@@ -17,6 +17,7 @@ pub mod retype;
 pub mod run;
 pub mod schedule;
 pub mod split;
+mod target;
 
 pub use config::{Preset, Schedule, Spawn, TrainConfig};
 pub use fit::{StepInfo, TrainError, Trainer};

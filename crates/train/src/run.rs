@@ -536,7 +536,7 @@ fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
                         step: t.step,
                         message: e.to_string(),
                     })?;
-            let target = crate::fit::target_rgb(&f.image);
+            let target = crate::target::target_rgb(&f.image);
             sum += screwsplat_render::psnr(&out.images.rgb, &target).map_err(|e| {
                 TrainError::Render {
                     step: t.step,
