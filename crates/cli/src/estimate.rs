@@ -10,6 +10,7 @@ use screwsplat_math::Camera;
 use screwsplat_model::{JointAngles, Model, ReplicateOptions, backward, replicate};
 use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
 use screwsplat_run::load_run;
+use screwsplat_train::adam::Moments;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -44,6 +45,9 @@ pub struct EstimateArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
+
+/// Learning rate of the local refinement's Adam on the raw angles.
+const REFINE_LR: f64 = 0.01;
 
 /// Views with their targets composited over white.
 struct Views {
@@ -190,19 +194,17 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     // Local refinement: Adam on the raw angle parameters, keeping the best.
     let mut angles = obj.angles(&bo_values);
     let mut best = (bo.best_value, angles.clone());
-    let (mut m1, mut m2) = (vec![0.0f64; ns], vec![0.0f64; ns]);
-    let (lr, b1, b2) = (0.01f64, 0.9f64, 0.999f64);
+    let mut moments = Moments::zeros(ns);
     for step in 1..=a.refine_steps {
         let (loss, g) = obj.eval(&angles, true)?;
         if loss < best.0 {
             best = (loss, angles.clone());
         }
-        for (j, &gj) in g.iter().enumerate() {
-            m1[j] = b1 * m1[j] + (1.0 - b1) * gj;
-            m2[j] = b2 * m2[j] + (1.0 - b2) * gj * gj;
-            let mh = m1[j] / (1.0 - b1.powi(step as i32));
-            let vh = m2[j] / (1.0 - b2.powi(step as i32));
-            angles.raw[j] -= (lr * mh / (vh.sqrt() + 1e-15)) as f32;
+        // Stepped in f64, stored in f32 as the model keeps its angles.
+        let mut raw: Vec<f64> = angles.raw.iter().map(|&x| x as f64).collect();
+        moments.step(&mut raw, &g, REFINE_LR, step as u64);
+        for (r, x) in angles.raw.iter_mut().zip(raw) {
+            *r = x as f32;
         }
     }
     if a.refine_steps > 0 {

@@ -29,6 +29,9 @@
 //!
 //! The update is element-wise, so the parallel passes are bit-identical
 //! whatever the thread count.
+//!
+//! [`Moments::step`] is the same update on a plain f64 vector, for
+//! parameters held outside a [`Model`] (the joint estimation's raw angles).
 
 use crate::grads::{CHUNK, Grads};
 use crate::schedule::{Frozen, LearningRates};
@@ -69,9 +72,10 @@ pub enum Group {
     Angles,
 }
 
-/// Adam moments of one group, flat, in the parameter's layout.
+/// Adam moments of one group, flat, in the parameter's layout. On its own
+/// (f64) it is a plain Adam over a parameter vector ([`Self::step`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub(crate) struct Moments<T> {
+pub struct Moments<T> {
     /// First moments.
     pub(crate) m: Vec<T>,
     /// Second moments.
@@ -79,7 +83,8 @@ pub(crate) struct Moments<T> {
 }
 
 impl<T: Copy + Default + Send + Sync> Moments<T> {
-    fn zeros(len: usize) -> Self {
+    /// Zero moments for `len` parameters (no step taken).
+    pub fn zeros(len: usize) -> Self {
         Self {
             m: vec![T::default(); len],
             v: vec![T::default(); len],
@@ -138,14 +143,62 @@ fn bias_corrections(t: u64) -> (f64, f64) {
     (1.0 - BETA1.powi(t), (1.0 - BETA2.powi(t)).sqrt())
 }
 
-/// Adam's constants for one step, in f32.
+/// The precisions parameters are stored in: f32 (Gaussians, confidences,
+/// joint angles) and f64 (screws).
+trait Real:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::AddAssign
+    + std::ops::SubAssign
+{
+    fn from_f64(x: f64) -> Self;
+    fn sqrt(self) -> Self;
+}
+
+impl Real for f32 {
+    fn from_f64(x: f64) -> Self {
+        x as f32
+    }
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
+}
+
+impl Real for f64 {
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+}
+
+/// Adam's constants for one step, in the parameter's precision.
 #[derive(Clone, Copy)]
-struct Consts {
-    one_minus_b1: f32,
-    b2: f32,
-    one_minus_b2: f32,
-    bc2_sqrt: f32,
-    eps: f32,
+struct Consts<T> {
+    one_minus_b1: T,
+    b2: T,
+    one_minus_b2: T,
+    bc2_sqrt: T,
+    eps: T,
+}
+
+impl<T: Real> Consts<T> {
+    /// The constants of step `t`, and `1 - b1^t` to form step sizes with.
+    fn at(t: u64) -> (Self, f64) {
+        let (bc1, bc2_sqrt) = bias_corrections(t);
+        let k = Self {
+            one_minus_b1: T::from_f64(1.0 - BETA1),
+            b2: T::from_f64(BETA2),
+            one_minus_b2: T::from_f64(1.0 - BETA2),
+            bc2_sqrt: T::from_f64(bc2_sqrt),
+            eps: T::from_f64(EPS),
+        };
+        (k, bc1)
+    }
 }
 
 /// The element-wise update on contiguous slices with one step size
@@ -153,7 +206,7 @@ struct Consts {
 /// `exp_avg.lerp_(g, 1 - b1)`, `exp_avg_sq.mul_(b2).addcmul_(g, g, 1 - b2)`,
 /// `p.addcdiv_(exp_avg, exp_avg_sq.sqrt() / sqrt(1 - b2^t) + eps, -step)`.
 #[inline(always)]
-fn kernel(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: Consts, step: f32) {
+fn kernel<T: Real>(p: &mut [T], g: &[T], m: &mut [T], v: &mut [T], k: Consts<T>, step: T) {
     for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
         *m += k.one_minus_b1 * (g - *m);
         *v = *v * k.b2 + k.one_minus_b2 * g * g;
@@ -180,18 +233,11 @@ fn adam_f32(p: &mut [f32], g: &[f32], mo: (&mut [f32], &mut [f32]), lrs: &[f32],
             _ => runs.push((c, c + 1, lr)),
         }
     }
-    let (bc1, bc2_sqrt) = bias_corrections(t);
+    let (k, bc1) = Consts::<f32>::at(t);
     let runs: Vec<(usize, usize, f32)> = runs
         .into_iter()
         .map(|(a, b, lr)| (a, b, (lr as f64 / bc1) as f32))
         .collect();
-    let k = Consts {
-        one_minus_b1: (1.0 - BETA1) as f32,
-        b2: BETA2 as f32,
-        one_minus_b2: (1.0 - BETA2) as f32,
-        bc2_sqrt: bc2_sqrt as f32,
-        eps: EPS as f32,
-    };
     let chunk = CHUNK.div_ceil(stride) * stride;
     p.par_chunks_mut(chunk)
         .zip(g.par_chunks(chunk))
@@ -215,18 +261,22 @@ fn adam_f32(p: &mut [f32], g: &[f32], mo: (&mut [f32], &mut [f32]), lrs: &[f32],
         });
 }
 
-/// One Adam step in f64 (the screw parameters are stored in f64).
-fn adam_f64(p: &mut [f64], g: &[f64], mo: &mut Moments<f64>, lr: f64, t: u64) {
-    assert!(
-        p.len() == g.len() && p.len() == mo.m.len() && p.len() == mo.v.len(),
-        "parameter, gradient and moment lengths differ"
-    );
-    let (bc1, bc2_sqrt) = bias_corrections(t);
-    let step_size = lr / bc1;
-    for (((p, g), m), v) in p.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
-        *m += (1.0 - BETA1) * (g - *m);
-        *v = *v * BETA2 + (1.0 - BETA2) * g * g;
-        *p -= step_size * (*m / (v.sqrt() / bc2_sqrt + EPS));
+impl Moments<f64> {
+    /// One Adam step of `params` along `grads` with learning rate `lr`, in
+    /// f64 (see the module docs); `t` counts the steps these moments have
+    /// taken, this one included (so it starts at 1).
+    ///
+    /// # Panics
+    /// When `params`, `grads` and the moments differ in length.
+    pub fn step(&mut self, params: &mut [f64], grads: &[f64], lr: f64, t: u64) {
+        assert!(
+            params.len() == grads.len()
+                && params.len() == self.m.len()
+                && params.len() == self.v.len(),
+            "parameter, gradient and moment lengths differ"
+        );
+        let (k, bc1) = Consts::<f64>::at(t);
+        kernel(params, grads, &mut self.m, &mut self.v, k, lr / bc1);
     }
 }
 
@@ -455,20 +505,11 @@ impl ModelOptimizer {
             let t = self.steps.screws;
             let mut dir: Vec<f64> = items.iter().flat_map(|s| s.dir).collect();
             let mut point: Vec<f64> = items.iter().flat_map(|s| s.point).collect();
-            adam_f64(
-                &mut dir,
-                grads.screw_dir.as_flattened(),
-                &mut self.screw_dir,
-                (lr.screw * motion_factor) as f64,
-                t,
-            );
-            adam_f64(
-                &mut point,
-                grads.screw_point.as_flattened(),
-                &mut self.screw_point,
-                (lr.screw * motion_factor) as f64,
-                t,
-            );
+            let screw_lr = (lr.screw * motion_factor) as f64;
+            self.screw_dir
+                .step(&mut dir, grads.screw_dir.as_flattened(), screw_lr, t);
+            self.screw_point
+                .step(&mut point, grads.screw_point.as_flattened(), screw_lr, t);
             for (j, s) in items.iter_mut().enumerate() {
                 let d = &dir[j * 3..j * 3 + 3];
                 if d.iter().map(|x| x * x).sum::<f64>().sqrt() >= MIN_DIR_NORM {
@@ -640,8 +681,8 @@ mod tests {
     fn f64_matches_f32_formula() {
         let mut p = [1.0f64];
         let mut mo = Moments::zeros(1);
-        adam_f64(&mut p, &[0.5], &mut mo, 0.01, 1);
-        adam_f64(&mut p, &[-0.2], &mut mo, 0.01, 2);
+        mo.step(&mut p, &[0.5], 0.01, 1);
+        mo.step(&mut p, &[-0.2], 0.01, 2);
         let expected = 0.99 - (0.01 / 0.19) * 0.025 / ((2.8975e-4f64).sqrt() / 0.001999f64.sqrt());
         assert!((p[0] - expected).abs() < 1e-12);
     }
