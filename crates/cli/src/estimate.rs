@@ -7,10 +7,11 @@ use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
 use screwsplat_manip::{BoOptions, minimize};
 use screwsplat_math::Camera;
-use screwsplat_model::{JointAngles, Model, ReplicateOptions, backward, replicate};
-use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
+use screwsplat_model::{JointAngles, Model, ReplicateOptions};
+use screwsplat_render::{CpuBackend, RasterConfig};
 use screwsplat_run::load_run;
 use screwsplat_train::adam::Moments;
+use screwsplat_train::step::Posed;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -75,37 +76,16 @@ impl Objective<'_> {
     /// Mean image loss over the views and, when asked, its gradient with
     /// respect to the raw (bounded) angle parameters.
     fn eval(&self, angles: &JointAngles, grad: bool) -> Result<(f64, Vec<f64>)> {
-        let m = self.model;
-        let (gs, map, cache) = replicate(&m.gaussians, &m.screws, angles, 0, &self.ropts);
+        let posed = Posed::new(self.model, angles, 0, &self.ropts);
         let mut total = 0.0;
-        let mut g = vec![0.0; m.screws.len()];
+        let mut g = vec![0.0; self.model.screws.len()];
         for (cam, target) in self.views.cams.iter().zip(&self.views.targets) {
-            let (w, h) = (
-                cam.intrinsics.width as usize,
-                cam.intrinsics.height as usize,
-            );
-            let fwd = CpuBackend
-                .forward(&gs, cam, &self.raster)
+            let step = posed
+                .render_loss_grad(&CpuBackend, cam, &self.raster, target, 0.2, grad)
                 .map_err(|e| anyhow::anyhow!("rendering failed: {e}"))?;
-            let (loss, dimg) = loss_and_grad(&fwd.images.rgb, target, w, h, 0.2)
-                .map_err(|e| anyhow::anyhow!("loss failed: {e}"))?;
-            total += loss as f64;
-            if grad {
-                let gr = CpuBackend
-                    .backward(
-                        &gs,
-                        cam,
-                        &self.raster,
-                        &fwd,
-                        &ImageGrads {
-                            rgb: &dimg,
-                            alpha: None,
-                            depth: None,
-                        },
-                    )
-                    .map_err(|e| anyhow::anyhow!("backward failed: {e}"))?;
-                let mg = backward(&m.gaussians, &m.screws, angles, 0, &map, &cache, &gr);
-                for (gj, d) in g.iter_mut().zip(&mg.angles_raw) {
+            total += step.loss as f64;
+            if let Some(sg) = step.grads {
+                for (gj, d) in g.iter_mut().zip(&sg.model.angles_raw) {
                     *gj += *d as f64;
                 }
             }

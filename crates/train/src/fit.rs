@@ -8,6 +8,7 @@ use crate::grads::Grads;
 use crate::log::LogRecord;
 use crate::report::WEAK_FOLD_COST;
 use crate::schedule::{Frozen, LearningRates};
+use crate::step::{Posed, RenderStep, StepGrads};
 use crate::target::target_rgb;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -15,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, JointKind};
 use screwsplat_model::{JointAngles, Model, ReplicateOptions, ScrewPrimitive, Screws};
-use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
+use screwsplat_render::{CpuBackend, RasterConfig};
 use std::time::Instant;
 
 /// Errors of a fit.
@@ -309,24 +310,27 @@ impl<'a> Trainer<'a> {
         let (ci, fi) = self.frame_at(step);
         let frame = &self.dataset.configurations[ci].frames[fi];
         let cam: Camera = frame.camera;
-        let (w, h) = (
-            cam.intrinsics.width as usize,
-            cam.intrinsics.height as usize,
-        );
         let target = target_rgb(&frame.image);
         let ropts = self.replicate_options();
         let m = &self.model;
-        let (gs, map, cache) =
-            screwsplat_model::replicate(&m.gaussians, &m.screws, &m.angles, ci, &ropts);
+        let posed = Posed::new(m, &m.angles, ci, &ropts);
         let render_err = |e: screwsplat_render::RenderError| TrainError::Render {
             step,
             message: e.to_string(),
         };
-        let fwd = self
-            .backend
-            .forward(&gs, &cam, &self.raster)
-            .map_err(render_err)?;
-        let (loss, dimg) = loss_and_grad(&fwd.images.rgb, &target, w, h, self.config.lambda_dssim)
+        let RenderStep {
+            render: fwd,
+            loss,
+            grads: step_grads,
+        } = posed
+            .render_loss_grad(
+                &self.backend,
+                &cam,
+                &self.raster,
+                &target,
+                self.config.lambda_dssim,
+                true,
+            )
             .map_err(render_err)?;
         let psnr = screwsplat_render::psnr(&fwd.images.rgb, &target).map_err(render_err)? as f32;
         let l1 = fwd
@@ -344,26 +348,15 @@ impl<'a> Trainer<'a> {
         } else {
             f64::NAN
         };
-        if !loss.is_finite() {
+        // Asked for, the gradients are missing only when the loss is not finite.
+        let Some(StepGrads {
+            replicas: g,
+            model: mg,
+        }) = step_grads
+        else {
             return Err(self.non_finite("the image loss"));
-        }
-        let g = self
-            .backend
-            .backward(
-                &gs,
-                &cam,
-                &self.raster,
-                &fwd,
-                &ImageGrads {
-                    rgb: &dimg,
-                    alpha: None,
-                    depth: None,
-                },
-            )
-            .map_err(render_err)?;
-        let mg =
-            screwsplat_model::backward(&m.gaussians, &m.screws, &m.angles, ci, &map, &cache, &g);
-        let mut grads = Grads::from_model_grads(&mg, m.n_configs());
+        };
+        let mut grads = Grads::from_model_grads_owned(mg, m.n_configs());
         let mut total = loss;
         if self.config.spawn.is_none() && step < s.screw_prune_at {
             let (p, dg) = screwsplat_model::parsimony(&m.screws, self.config.beta);
@@ -374,8 +367,12 @@ impl<'a> Trainer<'a> {
             return Err(self.non_finite(&format!("the gradient of {what}")));
         }
         if step < s.densify_until {
-            self.stats
-                .accumulate_weighted(&map, &self.model.gaussians, &g.grad2d_norm, &fwd.radii);
+            self.stats.accumulate_weighted(
+                posed.map(),
+                &self.model.gaussians,
+                &g.grad2d_norm,
+                &fwd.radii,
+            );
         }
         let frozen = self.frozen();
         let motion = self.config.motion_factor(&self.schedule, step);

@@ -17,6 +17,7 @@ pub mod retype;
 pub mod run;
 pub mod schedule;
 pub mod split;
+pub mod step;
 mod target;
 
 pub use config::{Preset, Schedule, Spawn, TrainConfig};
