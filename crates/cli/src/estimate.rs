@@ -7,9 +7,11 @@ use anyhow::{Context, Result, bail};
 use screwsplat_data::read_dataset;
 use screwsplat_manip::{BoOptions, minimize};
 use screwsplat_math::Camera;
-use screwsplat_model::{JointAngles, Model, ReplicateOptions, backward, replicate};
-use screwsplat_render::{CpuBackend, ImageGrads, RasterBackend, RasterConfig, loss_and_grad};
+use screwsplat_model::{JointAngles, Model, ReplicateOptions};
+use screwsplat_render::{CpuBackend, RasterConfig};
 use screwsplat_run::load_run;
+use screwsplat_train::adam::Moments;
+use screwsplat_train::step::Posed;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -45,6 +47,9 @@ pub struct EstimateArgs {
     pub out: Option<PathBuf>,
 }
 
+/// Learning rate of the local refinement's Adam on the raw angles.
+const REFINE_LR: f64 = 0.01;
+
 /// Views with their targets composited over white.
 struct Views {
     cams: Vec<Camera>,
@@ -71,37 +76,16 @@ impl Objective<'_> {
     /// Mean image loss over the views and, when asked, its gradient with
     /// respect to the raw (bounded) angle parameters.
     fn eval(&self, angles: &JointAngles, grad: bool) -> Result<(f64, Vec<f64>)> {
-        let m = self.model;
-        let (gs, map, cache) = replicate(&m.gaussians, &m.screws, angles, 0, &self.ropts);
+        let posed = Posed::new(self.model, angles, 0, &self.ropts);
         let mut total = 0.0;
-        let mut g = vec![0.0; m.screws.len()];
+        let mut g = vec![0.0; self.model.screws.len()];
         for (cam, target) in self.views.cams.iter().zip(&self.views.targets) {
-            let (w, h) = (
-                cam.intrinsics.width as usize,
-                cam.intrinsics.height as usize,
-            );
-            let fwd = CpuBackend
-                .forward(&gs, cam, &self.raster)
+            let step = posed
+                .render_loss_grad(&CpuBackend, cam, &self.raster, target, 0.2, grad)
                 .map_err(|e| anyhow::anyhow!("rendering failed: {e}"))?;
-            let (loss, dimg) = loss_and_grad(&fwd.images.rgb, target, w, h, 0.2)
-                .map_err(|e| anyhow::anyhow!("loss failed: {e}"))?;
-            total += loss as f64;
-            if grad {
-                let gr = CpuBackend
-                    .backward(
-                        &gs,
-                        cam,
-                        &self.raster,
-                        &fwd,
-                        &ImageGrads {
-                            rgb: &dimg,
-                            alpha: None,
-                            depth: None,
-                        },
-                    )
-                    .map_err(|e| anyhow::anyhow!("backward failed: {e}"))?;
-                let mg = backward(&m.gaussians, &m.screws, angles, 0, &map, &cache, &gr);
-                for (gj, d) in g.iter_mut().zip(&mg.angles_raw) {
+            total += step.loss as f64;
+            if let Some(sg) = step.grads {
+                for (gj, d) in g.iter_mut().zip(&sg.model.angles_raw) {
                     *gj += *d as f64;
                 }
             }
@@ -190,19 +174,17 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     // Local refinement: Adam on the raw angle parameters, keeping the best.
     let mut angles = obj.angles(&bo_values);
     let mut best = (bo.best_value, angles.clone());
-    let (mut m1, mut m2) = (vec![0.0f64; ns], vec![0.0f64; ns]);
-    let (lr, b1, b2) = (0.01f64, 0.9f64, 0.999f64);
+    let mut moments = Moments::zeros(ns);
     for step in 1..=a.refine_steps {
         let (loss, g) = obj.eval(&angles, true)?;
         if loss < best.0 {
             best = (loss, angles.clone());
         }
-        for (j, &gj) in g.iter().enumerate() {
-            m1[j] = b1 * m1[j] + (1.0 - b1) * gj;
-            m2[j] = b2 * m2[j] + (1.0 - b2) * gj * gj;
-            let mh = m1[j] / (1.0 - b1.powi(step as i32));
-            let vh = m2[j] / (1.0 - b2.powi(step as i32));
-            angles.raw[j] -= (lr * mh / (vh.sqrt() + 1e-15)) as f32;
+        // Stepped in f64, stored in f32 as the model keeps its angles.
+        let mut raw: Vec<f64> = angles.raw.iter().map(|&x| x as f64).collect();
+        moments.step(&mut raw, &g, REFINE_LR, step as u64);
+        for (r, x) in angles.raw.iter_mut().zip(raw) {
+            *r = x as f32;
         }
     }
     if a.refine_steps > 0 {

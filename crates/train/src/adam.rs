@@ -1,6 +1,6 @@
 //! Adam over every parameter of a [`Model`], with the semantics of
 //! `torch.optim.Adam` and the learning rates of the official ScrewSplat code
-//! (itself 3DGS's).
+//! (itself 3DGS's, [`crate::schedule`]).
 //!
 //! # Semantics
 //! - Per element, with `t` the number of steps the group's state has seen
@@ -29,11 +29,15 @@
 //!
 //! The update is element-wise, so the parallel passes are bit-identical
 //! whatever the thread count.
+//!
+//! [`Moments::step`] is the same update on a plain f64 vector, for
+//! parameters held outside a [`Model`] (the joint estimation's raw angles).
 
+use crate::grads::{CHUNK, Grads};
+use crate::schedule::{Frozen, LearningRates};
 use rayon::prelude::*;
-use screwsplat_model::{Model, ModelGrads};
+use screwsplat_model::Model;
 use serde::{Deserialize, Serialize};
-use std::ops::AddAssign;
 
 /// Adam's first-moment decay (torch's default, used by 3DGS).
 pub const BETA1: f64 = 0.9;
@@ -44,344 +48,6 @@ pub const EPS: f64 = 1e-15;
 
 /// Shortest raw screw direction a step may leave (see the module docs).
 pub const MIN_DIR_NORM: f64 = 1e-6;
-
-/// Elements per parallel work item.
-const CHUNK: usize = 1 << 14;
-
-/// Learning rates of every parameter group (official defaults).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct LearningRates {
-    /// Initial position learning rate, before [`Self::spatial_scale`].
-    pub means_init: f32,
-    /// Final position learning rate, before [`Self::spatial_scale`].
-    pub means_final: f32,
-    /// 3DGS's `lr_delay_mult`; only acts when `means_delay_steps > 0`.
-    pub means_delay_mult: f32,
-    /// 3DGS's `lr_delay_steps` (0 in the official schedule: no warm-up).
-    pub means_delay_steps: u64,
-    /// Steps over which the position rate decays; constant after.
-    pub means_max_steps: u64,
-    /// Multiplier of both position rates (3DGS's `spatial_lr_scale`, the
-    /// scene extent); set by the caller.
-    pub spatial_scale: f32,
-    /// SH DC coefficients.
-    pub sh_dc: f32,
-    /// Higher SH coefficients.
-    pub sh_rest: f32,
-    /// Opacity logits.
-    pub opacity: f32,
-    /// Log-scales.
-    pub scale: f32,
-    /// Quaternions.
-    pub rotation: f32,
-    /// Part logits.
-    pub part_logits: f32,
-    /// Raw screw parameters (direction and point).
-    pub screw: f32,
-    /// Confidence logits.
-    pub gamma: f32,
-    /// Raw joint angles.
-    pub angles: f32,
-}
-
-impl Default for LearningRates {
-    fn default() -> Self {
-        Self {
-            means_init: 1.6e-4,
-            means_final: 1.6e-6,
-            means_delay_mult: 0.01,
-            means_delay_steps: 0,
-            means_max_steps: 30_000,
-            spatial_scale: 1.0,
-            sh_dc: 0.0025,
-            sh_rest: 0.0025 / 20.0,
-            opacity: 0.025,
-            scale: 0.005,
-            rotation: 0.001,
-            part_logits: 0.1,
-            screw: 0.003,
-            gamma: 0.01,
-            angles: 0.01,
-        }
-    }
-}
-
-impl LearningRates {
-    /// Position learning rate at `step`: 3DGS's `get_expon_lr_func`, a
-    /// log-linear interpolation from `means_init` to `means_final` over
-    /// `means_max_steps` (held at the final rate after), both times
-    /// `spatial_scale`, times the delay factor
-    /// `mult + (1 - mult) sin(pi/2 clamp(step / delay_steps, 0, 1))` when
-    /// `means_delay_steps > 0` (1 otherwise).
-    pub fn means_lr(&self, step: u64) -> f32 {
-        let s = self.spatial_scale as f64;
-        let (init, fin) = (self.means_init as f64 * s, self.means_final as f64 * s);
-        if init == 0.0 && fin == 0.0 {
-            return 0.0;
-        }
-        let delay = if self.means_delay_steps > 0 {
-            let mult = self.means_delay_mult as f64;
-            let x = (step as f64 / self.means_delay_steps as f64).clamp(0.0, 1.0);
-            mult + (1.0 - mult) * (0.5 * std::f64::consts::PI * x).sin()
-        } else {
-            1.0
-        };
-        let t = if self.means_max_steps == 0 {
-            1.0
-        } else {
-            (step as f64 / self.means_max_steps as f64).clamp(0.0, 1.0)
-        };
-        (delay * (init.ln() * (1.0 - t) + fin.ln() * t).exp()) as f32
-    }
-}
-
-/// Parameter groups that are not stepped (fine-tuning after screw pruning,
-/// ScrewSpawn). Default: nothing frozen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(default)]
-pub struct Frozen {
-    /// Screw parameters (direction and point).
-    pub screws: bool,
-    /// Joint angles of every configuration.
-    pub angles: bool,
-    /// Confidence logits (fixed-confidence screws are never updated anyway).
-    pub gamma: bool,
-    /// Part logits.
-    pub part_logits: bool,
-}
-
-/// Accumulated gradients of one optimiser step, shaped like a [`Model`].
-///
-/// Joint-angle gradients cover every configuration (`[config][screw]`);
-/// `configs` marks those that were rendered: only their angle optimisers
-/// are stepped (see the module docs).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Grads {
-    /// dL/d(means).
-    pub means: Vec<[f32; 3]>,
-    /// dL/d(quats).
-    pub quats: Vec<[f32; 4]>,
-    /// dL/d(log_scales).
-    pub log_scales: Vec<[f32; 3]>,
-    /// dL/d(opacity_logits).
-    pub opacity_logits: Vec<f32>,
-    /// dL/d(sh), `[gaussian][coefficient][channel]`.
-    pub sh: Vec<f32>,
-    /// dL/d(part_logits), `[gaussian][part]`.
-    pub part_logits: Vec<f32>,
-    /// dL/d(raw direction) per screw.
-    pub screw_dir: Vec<[f64; 3]>,
-    /// dL/d(raw point) per screw.
-    pub screw_point: Vec<[f64; 3]>,
-    /// dL/d(gamma_logit) per screw.
-    pub gamma_logits: Vec<f32>,
-    /// dL/d(raw joint angle), `[config][screw]`.
-    pub angles_raw: Vec<f32>,
-    /// Configurations that contributed a gradient.
-    pub configs: Vec<bool>,
-}
-
-fn add_into(dst: &mut [f32], src: &[f32]) {
-    assert_eq!(dst.len(), src.len(), "gradient shapes differ");
-    dst.par_chunks_mut(CHUNK)
-        .zip(src.par_chunks(CHUNK))
-        .for_each(|(d, s)| d.iter_mut().zip(s).for_each(|(d, s)| *d += s));
-}
-
-impl Grads {
-    /// Zero gradients shaped like `model`, no configuration rendered.
-    pub fn zeros(model: &Model) -> Self {
-        let g = &model.gaussians;
-        let n = g.len();
-        let ns = model.screws.len();
-        let k = model.n_configs();
-        Self {
-            means: vec![[0.0; 3]; n],
-            quats: vec![[0.0; 4]; n],
-            log_scales: vec![[0.0; 3]; n],
-            opacity_logits: vec![0.0; n],
-            sh: vec![0.0; g.sh.len()],
-            part_logits: vec![0.0; g.part_logits.len()],
-            screw_dir: vec![[0.0; 3]; ns],
-            screw_point: vec![[0.0; 3]; ns],
-            gamma_logits: vec![0.0; ns],
-            angles_raw: vec![0.0; k * ns],
-            configs: vec![false; k],
-        }
-    }
-
-    /// The gradients of one render, for a model with `n_configs`
-    /// configurations.
-    pub fn from_model_grads(g: &ModelGrads, n_configs: usize) -> Self {
-        Self::from_model_grads_owned(g.clone(), n_configs)
-    }
-
-    /// As [`Self::from_model_grads`], reusing the per-Gaussian buffers.
-    pub fn from_model_grads_owned(g: ModelGrads, n_configs: usize) -> Self {
-        let ns = g.screw_dir.len();
-        assert!(
-            g.config < n_configs,
-            "configuration {} out of range",
-            g.config
-        );
-        assert_eq!(g.angles_raw.len(), ns, "angle gradients per screw");
-        let mut angles_raw = vec![0.0; n_configs * ns];
-        angles_raw[g.config * ns..(g.config + 1) * ns].copy_from_slice(&g.angles_raw);
-        let mut configs = vec![false; n_configs];
-        configs[g.config] = true;
-        Self {
-            means: g.means,
-            quats: g.quats,
-            log_scales: g.log_scales,
-            opacity_logits: g.opacity_logits,
-            sh: g.sh,
-            part_logits: g.part_logits,
-            screw_dir: g.screw_dir,
-            screw_point: g.screw_point,
-            gamma_logits: g.gamma_logits,
-            angles_raw,
-            configs,
-        }
-    }
-
-    /// Adds the gradients of one more render.
-    pub fn add_model_grads(&mut self, g: &ModelGrads) {
-        let ns = self.gamma_logits.len();
-        assert!(g.config < self.configs.len(), "configuration out of range");
-        assert_eq!(g.angles_raw.len(), ns, "angle gradients per screw");
-        self.add_gaussian_parts(
-            &g.means,
-            &g.quats,
-            &g.log_scales,
-            &g.opacity_logits,
-            &g.sh,
-            &g.part_logits,
-        );
-        self.add_screw_parts(&g.screw_dir, &g.screw_point, &g.gamma_logits);
-        for (d, s) in self.angles_raw[g.config * ns..(g.config + 1) * ns]
-            .iter_mut()
-            .zip(&g.angles_raw)
-        {
-            *d += s;
-        }
-        self.configs[g.config] = true;
-    }
-
-    /// Adds a gradient on the confidence logits, such as the parsimony
-    /// term's from [`screwsplat_model::parsimony`].
-    pub fn add_gamma(&mut self, grad: &[f32]) {
-        assert_eq!(grad.len(), self.gamma_logits.len(), "one value per screw");
-        for (d, s) in self.gamma_logits.iter_mut().zip(grad) {
-            *d += s;
-        }
-    }
-
-    /// Name of the first tensor holding a NaN or infinity, if any.
-    pub fn first_non_finite(&self) -> Option<&'static str> {
-        let bad32 = |v: &[f32]| {
-            v.par_chunks(CHUNK)
-                .any(|c| !c.iter().fold(true, |ok, x| ok & x.is_finite()))
-        };
-        let bad64 = |v: &[f64]| v.iter().any(|x| !x.is_finite());
-        [
-            ("means", bad32(self.means.as_flattened())),
-            ("quats", bad32(self.quats.as_flattened())),
-            ("log_scales", bad32(self.log_scales.as_flattened())),
-            ("opacity_logits", bad32(&self.opacity_logits)),
-            ("sh", bad32(&self.sh)),
-            ("part_logits", bad32(&self.part_logits)),
-            ("screw_dir", bad64(self.screw_dir.as_flattened())),
-            ("screw_point", bad64(self.screw_point.as_flattened())),
-            ("gamma_logits", bad32(&self.gamma_logits)),
-            ("angles_raw", bad32(&self.angles_raw)),
-        ]
-        .into_iter()
-        .find_map(|(name, bad)| bad.then_some(name))
-    }
-
-    fn add_gaussian_parts(
-        &mut self,
-        means: &[[f32; 3]],
-        quats: &[[f32; 4]],
-        log_scales: &[[f32; 3]],
-        opacity: &[f32],
-        sh: &[f32],
-        parts: &[f32],
-    ) {
-        add_into(self.means.as_flattened_mut(), means.as_flattened());
-        add_into(self.quats.as_flattened_mut(), quats.as_flattened());
-        add_into(
-            self.log_scales.as_flattened_mut(),
-            log_scales.as_flattened(),
-        );
-        add_into(&mut self.opacity_logits, opacity);
-        add_into(&mut self.sh, sh);
-        add_into(&mut self.part_logits, parts);
-    }
-
-    fn add_screw_parts(&mut self, dir: &[[f64; 3]], point: &[[f64; 3]], gamma: &[f32]) {
-        assert!(
-            dir.len() == self.screw_dir.len()
-                && point.len() == self.screw_point.len()
-                && gamma.len() == self.gamma_logits.len(),
-            "gradient shapes differ"
-        );
-        for (d, s) in self.screw_dir.iter_mut().zip(dir) {
-            (0..3).for_each(|a| d[a] += s[a]);
-        }
-        for (d, s) in self.screw_point.iter_mut().zip(point) {
-            (0..3).for_each(|a| d[a] += s[a]);
-        }
-        for (d, s) in self.gamma_logits.iter_mut().zip(gamma) {
-            *d += s;
-        }
-    }
-
-    /// Panics unless the gradients are shaped like `model`.
-    fn assert_shape(&self, model: &Model) {
-        let g = &model.gaussians;
-        let n = g.len();
-        let ns = model.screws.len();
-        let k = model.n_configs();
-        assert!(
-            self.means.len() == n
-                && self.quats.len() == n
-                && self.log_scales.len() == n
-                && self.opacity_logits.len() == n
-                && self.sh.len() == g.sh.len()
-                && self.part_logits.len() == g.part_logits.len(),
-            "Gaussian gradients are not shaped like the model ({n} Gaussians)"
-        );
-        assert!(
-            self.screw_dir.len() == ns
-                && self.screw_point.len() == ns
-                && self.gamma_logits.len() == ns
-                && self.angles_raw.len() == k * ns
-                && self.configs.len() == k,
-            "screw or angle gradients are not shaped like the model"
-        );
-    }
-}
-
-impl AddAssign<&Grads> for Grads {
-    fn add_assign(&mut self, rhs: &Grads) {
-        self.add_gaussian_parts(
-            &rhs.means,
-            &rhs.quats,
-            &rhs.log_scales,
-            &rhs.opacity_logits,
-            &rhs.sh,
-            &rhs.part_logits,
-        );
-        self.add_screw_parts(&rhs.screw_dir, &rhs.screw_point, &rhs.gamma_logits);
-        add_into(&mut self.angles_raw, &rhs.angles_raw);
-        assert_eq!(self.configs.len(), rhs.configs.len(), "configuration count");
-        for (d, s) in self.configs.iter_mut().zip(&rhs.configs) {
-            *d |= s;
-        }
-    }
-}
 
 /// A parameter group, for [`ModelOptimizer::zero_moments`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -406,9 +72,10 @@ pub enum Group {
     Angles,
 }
 
-/// Adam moments of one group, flat, in the parameter's layout.
+/// Adam moments of one group, flat, in the parameter's layout. On its own
+/// (f64) it is a plain Adam over a parameter vector ([`Self::step`]).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub(crate) struct Moments<T> {
+pub struct Moments<T> {
     /// First moments.
     pub(crate) m: Vec<T>,
     /// Second moments.
@@ -416,7 +83,8 @@ pub(crate) struct Moments<T> {
 }
 
 impl<T: Copy + Default + Send + Sync> Moments<T> {
-    fn zeros(len: usize) -> Self {
+    /// Zero moments for `len` parameters (no step taken).
+    pub fn zeros(len: usize) -> Self {
         Self {
             m: vec![T::default(); len],
             v: vec![T::default(); len],
@@ -475,14 +143,62 @@ fn bias_corrections(t: u64) -> (f64, f64) {
     (1.0 - BETA1.powi(t), (1.0 - BETA2.powi(t)).sqrt())
 }
 
-/// Adam's constants for one step, in f32.
+/// The precisions parameters are stored in: f32 (Gaussians, confidences,
+/// joint angles) and f64 (screws).
+trait Real:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::AddAssign
+    + std::ops::SubAssign
+{
+    fn from_f64(x: f64) -> Self;
+    fn sqrt(self) -> Self;
+}
+
+impl Real for f32 {
+    fn from_f64(x: f64) -> Self {
+        x as f32
+    }
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
+}
+
+impl Real for f64 {
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+}
+
+/// Adam's constants for one step, in the parameter's precision.
 #[derive(Clone, Copy)]
-struct Consts {
-    one_minus_b1: f32,
-    b2: f32,
-    one_minus_b2: f32,
-    bc2_sqrt: f32,
-    eps: f32,
+struct Consts<T> {
+    one_minus_b1: T,
+    b2: T,
+    one_minus_b2: T,
+    bc2_sqrt: T,
+    eps: T,
+}
+
+impl<T: Real> Consts<T> {
+    /// The constants of step `t`, and `1 - b1^t` to form step sizes with.
+    fn at(t: u64) -> (Self, f64) {
+        let (bc1, bc2_sqrt) = bias_corrections(t);
+        let k = Self {
+            one_minus_b1: T::from_f64(1.0 - BETA1),
+            b2: T::from_f64(BETA2),
+            one_minus_b2: T::from_f64(1.0 - BETA2),
+            bc2_sqrt: T::from_f64(bc2_sqrt),
+            eps: T::from_f64(EPS),
+        };
+        (k, bc1)
+    }
 }
 
 /// The element-wise update on contiguous slices with one step size
@@ -490,7 +206,7 @@ struct Consts {
 /// `exp_avg.lerp_(g, 1 - b1)`, `exp_avg_sq.mul_(b2).addcmul_(g, g, 1 - b2)`,
 /// `p.addcdiv_(exp_avg, exp_avg_sq.sqrt() / sqrt(1 - b2^t) + eps, -step)`.
 #[inline(always)]
-fn kernel(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: Consts, step: f32) {
+fn kernel<T: Real>(p: &mut [T], g: &[T], m: &mut [T], v: &mut [T], k: Consts<T>, step: T) {
     for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
         *m += k.one_minus_b1 * (g - *m);
         *v = *v * k.b2 + k.one_minus_b2 * g * g;
@@ -517,18 +233,11 @@ fn adam_f32(p: &mut [f32], g: &[f32], mo: (&mut [f32], &mut [f32]), lrs: &[f32],
             _ => runs.push((c, c + 1, lr)),
         }
     }
-    let (bc1, bc2_sqrt) = bias_corrections(t);
+    let (k, bc1) = Consts::<f32>::at(t);
     let runs: Vec<(usize, usize, f32)> = runs
         .into_iter()
         .map(|(a, b, lr)| (a, b, (lr as f64 / bc1) as f32))
         .collect();
-    let k = Consts {
-        one_minus_b1: (1.0 - BETA1) as f32,
-        b2: BETA2 as f32,
-        one_minus_b2: (1.0 - BETA2) as f32,
-        bc2_sqrt: bc2_sqrt as f32,
-        eps: EPS as f32,
-    };
     let chunk = CHUNK.div_ceil(stride) * stride;
     p.par_chunks_mut(chunk)
         .zip(g.par_chunks(chunk))
@@ -552,18 +261,22 @@ fn adam_f32(p: &mut [f32], g: &[f32], mo: (&mut [f32], &mut [f32]), lrs: &[f32],
         });
 }
 
-/// One Adam step in f64 (the screw parameters are stored in f64).
-fn adam_f64(p: &mut [f64], g: &[f64], mo: &mut Moments<f64>, lr: f64, t: u64) {
-    assert!(
-        p.len() == g.len() && p.len() == mo.m.len() && p.len() == mo.v.len(),
-        "parameter, gradient and moment lengths differ"
-    );
-    let (bc1, bc2_sqrt) = bias_corrections(t);
-    let step_size = lr / bc1;
-    for (((p, g), m), v) in p.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
-        *m += (1.0 - BETA1) * (g - *m);
-        *v = *v * BETA2 + (1.0 - BETA2) * g * g;
-        *p -= step_size * (*m / (v.sqrt() / bc2_sqrt + EPS));
+impl Moments<f64> {
+    /// One Adam step of `params` along `grads` with learning rate `lr`, in
+    /// f64 (see the module docs); `t` counts the steps these moments have
+    /// taken, this one included (so it starts at 1).
+    ///
+    /// # Panics
+    /// When `params`, `grads` and the moments differ in length.
+    pub fn step(&mut self, params: &mut [f64], grads: &[f64], lr: f64, t: u64) {
+        assert!(
+            params.len() == grads.len()
+                && params.len() == self.m.len()
+                && params.len() == self.v.len(),
+            "parameter, gradient and moment lengths differ"
+        );
+        let (k, bc1) = Consts::<f64>::at(t);
+        kernel(params, grads, &mut self.m, &mut self.v, k, lr / bc1);
     }
 }
 
@@ -598,9 +311,9 @@ pub struct ModelOptimizer {
     pub(crate) screw_point: Moments<f64>,
     pub(crate) gamma: Moments<f32>,
     pub(crate) angles: Moments<f32>,
-    sh_stride: usize,
-    n_parts: usize,
-    steps: StepCounts,
+    pub(crate) sh_stride: usize,
+    pub(crate) n_parts: usize,
+    pub(crate) steps: StepCounts,
 }
 
 impl ModelOptimizer {
@@ -792,20 +505,11 @@ impl ModelOptimizer {
             let t = self.steps.screws;
             let mut dir: Vec<f64> = items.iter().flat_map(|s| s.dir).collect();
             let mut point: Vec<f64> = items.iter().flat_map(|s| s.point).collect();
-            adam_f64(
-                &mut dir,
-                grads.screw_dir.as_flattened(),
-                &mut self.screw_dir,
-                (lr.screw * motion_factor) as f64,
-                t,
-            );
-            adam_f64(
-                &mut point,
-                grads.screw_point.as_flattened(),
-                &mut self.screw_point,
-                (lr.screw * motion_factor) as f64,
-                t,
-            );
+            let screw_lr = (lr.screw * motion_factor) as f64;
+            self.screw_dir
+                .step(&mut dir, grads.screw_dir.as_flattened(), screw_lr, t);
+            self.screw_point
+                .step(&mut point, grads.screw_point.as_flattened(), screw_lr, t);
             for (j, s) in items.iter_mut().enumerate() {
                 let d = &dir[j * 3..j * 3 + 3];
                 if d.iter().map(|x| x * x).sum::<f64>().sqrt() >= MIN_DIR_NORM {
@@ -921,317 +625,12 @@ impl ModelOptimizer {
     }
 }
 
-/// Why an optimiser state file could not be written or read.
-#[derive(Debug, thiserror::Error)]
-pub enum StateError {
-    /// The file could not be read or written.
-    #[error("{0}")]
-    Io(#[from] std::io::Error),
-    /// The file is not an optimiser state this version wrote.
-    #[error("not a valid optimiser state: {0}")]
-    Format(String),
-}
-
-/// First bytes of an optimiser state file (format version 2: screw moments
-/// for the raw direction and point).
-const STATE_MAGIC: &[u8; 8] = b"SSOPT\0\x02\0";
-
-/// Version 1 held screw moments for the normalised `(w, v)`.
-const STATE_MAGIC_V1: &[u8; 8] = b"SSOPT\0\x01\0";
-
-/// What the state file's JSON header holds; the arrays follow it.
-#[derive(Serialize, Deserialize)]
-struct StateHeader {
-    lr: LearningRates,
-    steps: StepCounts,
-    sh_stride: usize,
-    n_parts: usize,
-    /// Length of every array, in the order written.
-    lens: Vec<usize>,
-}
-
-/// Writes the optimiser state and the densification statistics to `path`
-/// (atomically: a temporary file, then a rename). The format is an 8-byte
-/// magic, a little-endian `u64` header length, a JSON header, then the raw
-/// little-endian arrays; it is compact for millions of Gaussians.
-pub fn save_state(
-    path: &std::path::Path,
-    opt: &ModelOptimizer,
-    stats: &crate::densify::DensifyStats,
-) -> Result<(), StateError> {
-    let f32s: [&[f32]; 16] = [
-        &opt.means.m,
-        &opt.means.v,
-        &opt.quats.m,
-        &opt.quats.v,
-        &opt.log_scales.m,
-        &opt.log_scales.v,
-        &opt.opacity.m,
-        &opt.opacity.v,
-        &opt.sh.m,
-        &opt.sh.v,
-        &opt.part_logits.m,
-        &opt.part_logits.v,
-        &opt.gamma.m,
-        &opt.gamma.v,
-        &opt.angles.m,
-        &opt.angles.v,
-    ];
-    let f64s: [&[f64]; 4] = [
-        &opt.screw_dir.m,
-        &opt.screw_dir.v,
-        &opt.screw_point.m,
-        &opt.screw_point.v,
-    ];
-    let mut lens: Vec<usize> = f32s.iter().map(|a| a.len()).collect();
-    lens.extend(f64s.iter().map(|a| a.len()));
-    lens.extend([
-        stats.grad_accum().len(),
-        stats.denom().len(),
-        stats.max_radii().len(),
-    ]);
-    let header = serde_json::to_vec(&StateHeader {
-        lr: opt.lr,
-        steps: opt.steps.clone(),
-        sh_stride: opt.sh_stride,
-        n_parts: opt.n_parts,
-        lens,
-    })
-    .map_err(|e| StateError::Format(e.to_string()))?;
-    let data: usize = f32s.iter().map(|a| a.len() * 4).sum::<usize>()
-        + f64s.iter().map(|a| a.len() * 8).sum::<usize>()
-        + stats.len() * 12;
-    let mut out = Vec::with_capacity(16 + header.len() + data);
-    out.extend_from_slice(STATE_MAGIC);
-    out.extend_from_slice(&(header.len() as u64).to_le_bytes());
-    out.extend_from_slice(&header);
-    for a in f32s {
-        a.iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-    }
-    for a in f64s {
-        a.iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-    }
-    stats
-        .grad_accum()
-        .iter()
-        .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-    stats
-        .denom()
-        .iter()
-        .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-    stats
-        .max_radii()
-        .iter()
-        .for_each(|x| out.extend_from_slice(&x.to_le_bytes()));
-    screwsplat_files::write_atomic(path, &out)
-        .map_err(|e| std::io::Error::new(e.source.kind(), e))?;
-    Ok(())
-}
-
-/// Reads a file written by [`save_state`].
-pub fn load_state(
-    path: &std::path::Path,
-) -> Result<(ModelOptimizer, crate::densify::DensifyStats), StateError> {
-    let bytes = std::fs::read(path)?;
-    let bad = |m: &str| StateError::Format(m.to_string());
-    if bytes.len() >= 8 && &bytes[..8] == STATE_MAGIC_V1 {
-        return Err(bad(
-            "optimiser state version 1 holds moments of normalised (w, v) screws, \
-             which this build no longer reads; fit the model again",
-        ));
-    }
-    if bytes.len() < 16 || &bytes[..8] != STATE_MAGIC {
-        return Err(bad("wrong magic number"));
-    }
-    let hlen = u64::from_le_bytes(bytes[8..16].try_into().expect("8 bytes")) as usize;
-    let hend = 16usize
-        .checked_add(hlen)
-        .filter(|&e| e <= bytes.len())
-        .ok_or_else(|| bad("truncated header"))?;
-    let h: StateHeader =
-        serde_json::from_slice(&bytes[16..hend]).map_err(|e| StateError::Format(e.to_string()))?;
-    if h.lens.len() != 23 {
-        return Err(bad("unexpected array count"));
-    }
-    let mut at = hend;
-    let mut take = |len: usize, size: usize| -> Result<&[u8], StateError> {
-        let end = len
-            .checked_mul(size)
-            .and_then(|b| b.checked_add(at))
-            .filter(|&e| e <= bytes.len())
-            .ok_or_else(|| bad("truncated arrays"))?;
-        let s = &bytes[at..end];
-        at = end;
-        Ok(s)
-    };
-    let mut f32s = Vec::with_capacity(16);
-    for &len in &h.lens[..16] {
-        let b = take(len, 4)?;
-        f32s.push(
-            b.chunks_exact(4)
-                .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-                .collect::<Vec<f32>>(),
-        );
-    }
-    let mut f64s = Vec::with_capacity(4);
-    for &len in &h.lens[16..20] {
-        let b = take(len, 8)?;
-        f64s.push(
-            b.chunks_exact(8)
-                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-                .collect::<Vec<f64>>(),
-        );
-    }
-    let grad_accum: Vec<f32> = take(h.lens[20], 4)?
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-        .collect();
-    let denom: Vec<u32> = take(h.lens[21], 4)?
-        .chunks_exact(4)
-        .map(|c| u32::from_le_bytes(c.try_into().expect("4 bytes")))
-        .collect();
-    let max_radii: Vec<f32> = take(h.lens[22], 4)?
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-        .collect();
-    if at != bytes.len() {
-        return Err(bad("trailing bytes"));
-    }
-    let mut f = f32s.into_iter();
-    let mut pair = || -> Result<Moments<f32>, StateError> {
-        let (m, v) = (f.next().expect("16 arrays"), f.next().expect("16 arrays"));
-        if m.len() != v.len() {
-            return Err(bad("moment lengths differ"));
-        }
-        Ok(Moments { m, v })
-    };
-    let (means, quats, log_scales, opacity) = (pair()?, pair()?, pair()?, pair()?);
-    let (sh, part_logits, gamma, angles) = (pair()?, pair()?, pair()?, pair()?);
-    let mut d = f64s.into_iter();
-    let mut pair64 = || -> Result<Moments<f64>, StateError> {
-        let (m, v) = (d.next().expect("4 arrays"), d.next().expect("4 arrays"));
-        if m.len() != v.len() {
-            return Err(bad("moment lengths differ"));
-        }
-        Ok(Moments { m, v })
-    };
-    let (screw_dir, screw_point) = (pair64()?, pair64()?);
-    let n = opacity.m.len();
-    let consistent = means.m.len() == 3 * n
-        && quats.m.len() == 4 * n
-        && log_scales.m.len() == 3 * n
-        && sh.m.len() == h.sh_stride * n
-        && part_logits.m.len() == h.n_parts * n
-        && screw_dir.m.len() == 3 * gamma.m.len()
-        && screw_point.m.len() == 3 * gamma.m.len()
-        && angles.m.len() == h.steps.angles.len() * gamma.m.len();
-    if !consistent {
-        return Err(bad("array shapes disagree"));
-    }
-    let stats = crate::densify::DensifyStats::from_parts(grad_accum, denom, max_radii)
-        .ok_or_else(|| bad("statistics lengths differ"))?;
-    let opt = ModelOptimizer {
-        lr: h.lr,
-        means,
-        quats,
-        log_scales,
-        opacity,
-        sh,
-        part_logits,
-        screw_dir,
-        screw_point,
-        gamma,
-        angles,
-        sh_stride: h.sh_stride,
-        n_parts: h.n_parts,
-        steps: h.steps,
-    };
-    Ok((opt, stats))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use screwsplat_math::{JointKind, Screw};
-    use screwsplat_model::{JointAngles, PartGaussians, ScrewPrimitive, Screws};
-
-    /// A small model: `n` Gaussians, one revolute and one prismatic screw,
-    /// `k` configurations, SH degree 1 storage.
-    fn model(n: usize, k: usize) -> Model {
-        let screws = Screws {
-            items: vec![
-                ScrewPrimitive::new(
-                    Screw {
-                        kind: JointKind::Revolute,
-                        w: glam::DVec3::Z,
-                        v: glam::DVec3::new(0.1, 0.0, 0.0),
-                    },
-                    0.9,
-                ),
-                ScrewPrimitive::new(Screw::prismatic(glam::DVec3::X), 0.9),
-            ],
-        };
-        let mut g = PartGaussians::empty(4, 3);
-        for i in 0..n {
-            let x = i as f32 * 0.1;
-            g.push(
-                [x, -x, 0.5 * x],
-                [1.0, 0.0, 0.0, 0.0],
-                [-3.0; 3],
-                0.0,
-                &[0.1; 12],
-                &[0.0; 3],
-            );
-        }
-        Model {
-            angles: JointAngles::for_screws(k, &screws),
-            gaussians: g,
-            screws,
-            sh_degree: 0,
-        }
-    }
-
-    /// Gradients with a distinct non-zero value everywhere, for config `c`.
-    fn grads(m: &Model, c: usize) -> Grads {
-        let mut g = Grads::zeros(m);
-        let mut x = 0.01f32;
-        let mut next = || {
-            x = -(x * 1.3 + 0.007) % 1.0;
-            x
-        };
-        g.means
-            .as_flattened_mut()
-            .iter_mut()
-            .for_each(|v| *v = next());
-        g.quats
-            .as_flattened_mut()
-            .iter_mut()
-            .for_each(|v| *v = next());
-        g.log_scales
-            .as_flattened_mut()
-            .iter_mut()
-            .for_each(|v| *v = next());
-        g.opacity_logits.iter_mut().for_each(|v| *v = next());
-        g.sh.iter_mut().for_each(|v| *v = next());
-        g.part_logits.iter_mut().for_each(|v| *v = next());
-        g.screw_dir
-            .as_flattened_mut()
-            .iter_mut()
-            .for_each(|v| *v = next() as f64);
-        g.screw_point
-            .as_flattened_mut()
-            .iter_mut()
-            .for_each(|v| *v = next() as f64);
-        g.gamma_logits.iter_mut().for_each(|v| *v = next());
-        let ns = m.screws.len();
-        for j in 0..ns {
-            g.angles_raw[c * ns + j] = next();
-        }
-        g.configs[c] = true;
-        g
-    }
+    use crate::grads::fixtures::{grads, model};
+    use screwsplat_math::Screw;
+    use screwsplat_model::ScrewPrimitive;
 
     #[test]
     fn two_steps_match_torch_by_hand() {
@@ -1282,48 +681,10 @@ mod tests {
     fn f64_matches_f32_formula() {
         let mut p = [1.0f64];
         let mut mo = Moments::zeros(1);
-        adam_f64(&mut p, &[0.5], &mut mo, 0.01, 1);
-        adam_f64(&mut p, &[-0.2], &mut mo, 0.01, 2);
+        mo.step(&mut p, &[0.5], 0.01, 1);
+        mo.step(&mut p, &[-0.2], 0.01, 2);
         let expected = 0.99 - (0.01 / 0.19) * 0.025 / ((2.8975e-4f64).sqrt() / 0.001999f64.sqrt());
         assert!((p[0] - expected).abs() < 1e-12);
-    }
-
-    #[test]
-    fn means_lr_follows_3dgs() {
-        let lr = LearningRates {
-            spatial_scale: 2.0,
-            ..LearningRates::default()
-        };
-        let close = |a: f32, b: f64| ((a as f64 - b) / b).abs() < 1e-6;
-        assert!(close(lr.means_lr(0), 3.2e-4));
-        // Log-linear: the midpoint is the geometric mean.
-        assert!(close(
-            lr.means_lr(15_000),
-            2.0 * (1.6e-4f64 * 1.6e-6).sqrt()
-        ));
-        let t = 0.25f64;
-        let quarter = ((1.6e-4f64 * 2.0).ln() * (1.0 - t) + (1.6e-6f64 * 2.0).ln() * t).exp();
-        assert!(close(lr.means_lr(7_500), quarter));
-        assert!(close(lr.means_lr(30_000), 3.2e-6));
-        assert!(close(lr.means_lr(45_000), 3.2e-6));
-        // With no delay steps the delay multiplier has no effect.
-        let no_mult = LearningRates {
-            means_delay_mult: 1.0,
-            ..lr
-        };
-        assert_eq!(lr.means_lr(123), no_mult.means_lr(123));
-        // With delay steps it ramps from mult up to 1.
-        let delayed = LearningRates {
-            means_delay_steps: 100,
-            ..lr
-        };
-        assert!(close(delayed.means_lr(0), 3.2e-4 * 0.01));
-        let half = 0.01 + 0.99 * (0.25 * std::f64::consts::PI).sin();
-        let base = ((3.2e-4f64).ln() * (1.0 - 50.0 / 30_000.0)
-            + (3.2e-6f64).ln() * (50.0 / 30_000.0))
-            .exp();
-        assert!(close(delayed.means_lr(50), half * base));
-        assert_eq!(delayed.means_lr(200), lr.means_lr(200));
     }
 
     #[test]
@@ -1442,37 +803,6 @@ mod tests {
     }
 
     #[test]
-    fn grads_accumulate() {
-        let m = model(3, 2);
-        let a = grads(&m, 0);
-        let b = grads(&m, 1);
-        let mut s = a.clone();
-        s += &b;
-        assert_eq!(s.configs, vec![true, true]);
-        assert_eq!(s.means[1][2], a.means[1][2] + b.means[1][2]);
-        assert_eq!(s.angles_raw[3], b.angles_raw[3]);
-        let mg = ModelGrads {
-            means: a.means.clone(),
-            quats: a.quats.clone(),
-            log_scales: a.log_scales.clone(),
-            opacity_logits: a.opacity_logits.clone(),
-            sh: a.sh.clone(),
-            part_logits: a.part_logits.clone(),
-            screw_dir: a.screw_dir.clone(),
-            screw_point: a.screw_point.clone(),
-            gamma_logits: a.gamma_logits.clone(),
-            config: 1,
-            angles_raw: vec![0.5, -0.5],
-        };
-        let mut f = Grads::from_model_grads(&mg, 2);
-        assert_eq!(f.configs, vec![false, true]);
-        assert_eq!(f.angles_raw, vec![0.0, 0.0, 0.5, -0.5]);
-        f.add_model_grads(&mg);
-        assert_eq!(f.angles_raw, vec![0.0, 0.0, 1.0, -1.0]);
-        assert_eq!(f.sh[5], 2.0 * a.sh[5]);
-    }
-
-    #[test]
     fn rows_follow_structural_edits() {
         let mut m = model(4, 1);
         let mut opt = ModelOptimizer::new(&m, LearningRates::default());
@@ -1507,39 +837,5 @@ mod tests {
         assert!(opt.part_logits.m.iter().all(|&x| x == 0.0));
         let g = grads(&m, 1);
         opt.step(&mut m, &g, 2, &Frozen::default());
-    }
-
-    #[test]
-    fn state_round_trips() {
-        let mut m = model(5, 2);
-        let mut opt = ModelOptimizer::new(&m, LearningRates::default());
-        let g = grads(&m, 1);
-        opt.step(&mut m, &g, 1, &Frozen::default());
-        let mut stats = crate::densify::DensifyStats::new(5);
-        let map = screwsplat_model::ReplicaMap {
-            source: vec![0, 2, 4],
-            part: vec![0; 3],
-        };
-        stats.accumulate(&map, &[0.1, 0.2, 0.3], &[3, 0, 7]);
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("state.opt");
-        save_state(&path, &opt, &stats).unwrap();
-        let (o2, s2) = load_state(&path).unwrap();
-        assert_eq!(o2, opt);
-        assert_eq!(s2, stats);
-        o2.check_shapes(&m).unwrap();
-        let mut bytes = std::fs::read(&path).unwrap();
-        bytes.pop();
-        std::fs::write(&path, &bytes).unwrap();
-        assert!(matches!(load_state(&path), Err(StateError::Format(_))));
-        std::fs::write(&path, b"nonsense").unwrap();
-        assert!(load_state(&path).is_err());
-        // Version 1 (moments of a normalised (w, v)) is refused by name.
-        bytes[..8].copy_from_slice(STATE_MAGIC_V1);
-        std::fs::write(&path, &bytes).unwrap();
-        let Err(StateError::Format(msg)) = load_state(&path) else {
-            panic!("version 1 state accepted")
-        };
-        assert!(msg.contains("version 1"), "{msg}");
     }
 }
