@@ -28,13 +28,13 @@ pub struct EstimateArgs {
     #[arg(long, default_value_t = 0)]
     pub config: usize,
     /// Views used (evenly chosen among the configuration's).
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = 12, value_parser = crate::args::count(1, 100_000))]
     pub views: usize,
     /// Objective evaluations of the Bayesian optimisation.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = crate::args::count(1, 100_000))]
     pub calls: usize,
-    /// Of which random at the start.
-    #[arg(long, default_value_t = 10)]
+    /// Of which random at the start (at most --calls).
+    #[arg(long, default_value_t = 10, value_parser = crate::args::count(1, 100_000))]
     pub initial: usize,
     /// Gradient steps of the local refinement (0: none).
     #[arg(long, default_value_t = 60)]
@@ -97,6 +97,13 @@ impl Objective<'_> {
 
 /// Runs `estimate`.
 pub fn estimate(a: &EstimateArgs) -> Result<()> {
+    if a.initial > a.calls {
+        bail!(
+            "--initial {} is more than --calls {}: the random start is part of the calls",
+            a.initial,
+            a.calls
+        );
+    }
     let started = Instant::now();
     let (model, report) = load_run(&a.run)?;
     let ds = read_dataset(&a.images)?;
@@ -119,7 +126,14 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
         bail!("the model has no recovered joint: nothing to estimate");
     }
     let n = conf.frames.len();
-    let take = a.views.clamp(1, n);
+    if a.views > n {
+        bail!(
+            "--views {} is more than the {n} images of configuration {}",
+            a.views,
+            conf.name
+        );
+    }
+    let take = a.views;
     let mut views = Views {
         cams: Vec::new(),
         targets: Vec::new(),
@@ -138,11 +152,7 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
             background: [1.0; 3],
             ..RasterConfig::default()
         },
-        ropts: ReplicateOptions {
-            active_gamma: screwsplat_model::ACTIVE_CONFIDENCE,
-            min_alpha: screwsplat_render::ALPHA_MIN,
-            sh_degree: model.sh_degree,
-        },
+        ropts: model.replicate_options(),
     };
     let bounds = search_bounds(&report.joints);
     let ns = model.screws.len();
@@ -159,8 +169,8 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
         },
         &bounds,
         &BoOptions {
-            n_calls: a.calls.max(1),
-            n_initial_points: a.initial.clamp(1, a.calls.max(1)),
+            n_calls: a.calls,
+            n_initial_points: a.initial,
             seed: a.seed,
             ..BoOptions::default()
         },

@@ -142,6 +142,20 @@ fn errors_are_clear() {
         let (ok, _, err) = screwsplat(args);
         assert!(!ok && err.contains(expect), "{args:?}: {err}");
     }
+    let (ok, _, err) = screwsplat(&[
+        "estimate",
+        "r",
+        "--images",
+        "i",
+        "--calls",
+        "5",
+        "--initial",
+        "6",
+    ]);
+    assert!(
+        !ok && err.contains("--initial 6 is more than --calls 5"),
+        "{err}"
+    );
     for (flag, bad) in [("--refit-steps", "100001"), ("--split-gain", "-1")] {
         let arg = format!("{flag}={bad}");
         let (ok, _, err) = screwsplat(&["fit", "/no/such/dataset", "--out", "x", &arg]);

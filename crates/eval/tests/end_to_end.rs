@@ -93,6 +93,7 @@ fn hand_model(ds: &Dataset, n_configs: usize) -> Model {
         screws,
         angles,
         sh_degree: 0,
+        min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
     }
 }
 

@@ -56,6 +56,7 @@ pub fn test_model() -> Model {
         screws,
         angles,
         sh_degree: 3,
+        min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
     }
 }
 

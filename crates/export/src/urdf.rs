@@ -37,7 +37,7 @@ use crate::error::{ExportError, Result, create_dir};
 use glam::DVec3;
 use screwsplat_geometry::Mesh;
 use screwsplat_math::JointKind;
-use screwsplat_model::{ACTIVE_CONFIDENCE, Model};
+use screwsplat_model::Model;
 use screwsplat_run::{JointReport, MeshOptions, RunError, Selection, mesh_model, write_atomic};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -54,14 +54,14 @@ pub struct PartMeshInput {
 /// The part meshes [`write_urdf`] needs, made by the evaluation's depth
 /// fusion ([`mesh_model`], 48 rig renders per part at `opts`' size) at
 /// every joint value 0: the base and each part of a screw rendered in
-/// training (confidence above [`ACTIVE_CONFIDENCE`]). Parts with no visible
-/// Gaussian are left out.
+/// training (confidence above the model's `min_confidence`). Parts with no
+/// visible Gaussian are left out.
 pub fn part_meshes(model: &Model, opts: &MeshOptions) -> Result<Vec<PartMeshInput>> {
     screwsplat_run::pose::check_model(model)?;
     let zero = vec![0.0; model.screws.len()];
     let mut out = Vec::new();
     for part in 0..model.gaussians.n_parts {
-        if part > 0 && model.screws.gamma(part - 1) <= ACTIVE_CONFIDENCE {
+        if part > 0 && model.screws.gamma(part - 1) <= model.min_confidence {
             continue;
         }
         match mesh_model(model, &zero, Selection::Part(part), opts) {

@@ -42,6 +42,14 @@ pub enum ModelError {
     /// The joint angles were made for other screw kinds.
     #[error("joint angles do not match the screws: {0}")]
     AngleMismatch(String),
+    /// A threshold of the model is not a number in `[0, 1]`.
+    #[error("threshold `{name}` is {value}, expected a number in [0, 1]")]
+    InvalidThreshold {
+        /// Which threshold.
+        name: &'static str,
+        /// Its value.
+        value: f32,
+    },
     /// The SH layout is invalid.
     #[error("invalid spherical harmonics: {0}")]
     InvalidSh(String),

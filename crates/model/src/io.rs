@@ -1,12 +1,16 @@
-//! The model file format (`.ssm`), version 3: [`save_model`] documents
+//! The model file format (`.ssm`), version 4: [`save_model`] documents
 //! the layout, [`load_model`] reads it back.
 //!
 //! Version 1 stored each screw as a normalised `(w, v)`; version 2 stores
 //! the raw direction and point the optimiser works on
 //! ([`crate::ScrewPrimitive`]); version 3 adds the map from raw joint
-//! parameters to joint values (`angles.map`, see [`crate::AngleMap`]).
-//! Version 2 files are read with the map they were written with, the
-//! official sigmoid. Version 1 files are rejected rather than converted: a
+//! parameters to joint values (`angles.map`, see [`crate::AngleMap`]);
+//! version 4 adds the confidence cut the fit chose (`min_confidence`) and a
+//! CRC-32 of the whole file, so damaged bytes are refused rather than
+//! rendered. Version 2 files are read with the map they were written with,
+//! the official sigmoid; versions 2 and 3 with the default cut
+//! ([`crate::ACTIVE_CONFIDENCE`]), which every fit of theirs used unless
+//! told otherwise. Version 1 files are rejected rather than converted: a
 //! normalised `(w, v)` does not say which raw parameters (and so which
 //! optimiser trajectory) it came from.
 
@@ -21,11 +25,17 @@ use std::path::Path;
 pub const MODEL_MAGIC: &[u8; 16] = b"SCREWSPLAT-MODEL";
 
 /// The model format version this build writes and the newest it reads.
-pub const MODEL_FORMAT_VERSION: u32 = 3;
+pub const MODEL_FORMAT_VERSION: u32 = 4;
 
 /// The oldest version this build reads (its joint values use the official
 /// sigmoid map).
 const OLDEST_READ_VERSION: u32 = 2;
+
+/// The first version with `min_confidence` and the checksum.
+const CHECKSUM_VERSION: u32 = 4;
+
+/// Bytes of the CRC-32 at the end of a version 4 file.
+const CHECKSUM_LEN: usize = 4;
 
 const FORMAT_NAME: &str = "screwsplat-model";
 /// Magic, version and header length.
@@ -47,6 +57,9 @@ struct Header {
     sh_coeffs: u64,
     n_parts: u64,
     sh_degree: u32,
+    /// Absent before version 4.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    min_confidence: Option<f32>,
     screws: Screws,
     angles: JointAngles,
     arrays: Vec<ArrayInfo>,
@@ -135,6 +148,13 @@ fn check_model(model: &Model) -> Result<(), ModelError> {
         &model.angles,
     )?;
     g.validate()?;
+    let c = model.min_confidence;
+    if !(0.0..=1.0).contains(&c) {
+        return Err(ModelError::InvalidThreshold {
+            name: "min_confidence",
+            value: c,
+        });
+    }
     model.screws.validate()
 }
 
@@ -173,10 +193,11 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// | bytes | content |
 /// |---|---|
 /// | 16 | magic `SCREWSPLAT-MODEL` |
-/// | 4 | `u32` format version (3) |
+/// | 4 | `u32` format version (4) |
 /// | 8 | `u64` header length `L` |
 /// | `L` | UTF-8 JSON header |
-/// | rest | the tensors below, back to back, nothing after them |
+/// | | the tensors below, back to back |
+/// | 4 | `u32` CRC-32 (IEEE) of every byte before it; nothing follows |
 ///
 /// The tensors, `n` Gaussians, `c` SH coefficients per channel, `p` parts
 /// and `s` screws (`p = s + 1`):
@@ -192,8 +213,9 @@ fn invalid(path: &Path, error: ModelError) -> ModelError {
 /// | `screw_axes` | f64 | `[s][6]` (raw `dir` then `point` of each screw) |
 ///
 /// The header is an object with `"format": "screwsplat-model"`,
-/// `"version": 3`, the counts `n_gaussians`, `sh_coeffs` and `n_parts`,
-/// `sh_degree`, `screws` and `angles` (the serde forms of [`Screws`] and
+/// `"version": 4`, the counts `n_gaussians`, `sh_coeffs` and `n_parts`,
+/// `sh_degree`, `min_confidence` (the confidence above which a screw is
+/// active, [`Model::min_confidence`]), `screws` and `angles` (the serde forms of [`Screws`] and
 /// [`JointAngles`]), `arrays` (the table above as `{name, dtype, shape}`
 /// objects, for readers in other languages) and `extra`, any JSON the caller
 /// stores with the model.
@@ -212,6 +234,7 @@ pub fn save_model(path: &Path, model: &Model, extra: &serde_json::Value) -> Resu
         sh_coeffs: g.sh_coeffs as u64,
         n_parts: g.n_parts as u64,
         sh_degree: model.sh_degree,
+        min_confidence: Some(model.min_confidence),
         screws: model.screws.clone(),
         angles: model.angles.clone(),
         arrays: array_infos(g.len(), g.sh_coeffs, g.n_parts, model.screws.len()),
@@ -226,7 +249,36 @@ pub fn save_model(path: &Path, model: &Model, extra: &serde_json::Value) -> Resu
         .map_err(|e| io_error(&e.path, e.action, &e.source))
 }
 
-fn write_contents(f: &mut impl Write, json: &[u8], model: &Model) -> io::Result<()> {
+fn write_contents(file: &mut impl Write, json: &[u8], model: &Model) -> io::Result<()> {
+    let mut f = Crc32Writer {
+        inner: file,
+        crc: crc32fast::Hasher::new(),
+    };
+    write_payload(&mut f, json, model)?;
+    let crc = f.crc.finalize();
+    f.inner.write_all(&crc.to_le_bytes())
+}
+
+/// Passes bytes through while summing them into a CRC-32.
+struct Crc32Writer<'a, W: Write> {
+    inner: &'a mut W,
+    crc: crc32fast::Hasher,
+}
+
+impl<W: Write> Write for Crc32Writer<'_, W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.crc.update(&buf[..n]);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Everything before the checksum.
+fn write_payload(f: &mut impl Write, json: &[u8], model: &Model) -> io::Result<()> {
     let g = &model.gaussians;
     f.write_all(MODEL_MAGIC)?;
     f.write_all(&MODEL_FORMAT_VERSION.to_le_bytes())?;
@@ -292,9 +344,15 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
         n_parts,
         header.screws.len(),
     )?;
+    let sealed = header.version >= CHECKSUM_VERSION;
+    let body = if sealed {
+        checked_payload(path, &bytes, header_end)?
+    } else {
+        &bytes[..]
+    };
     let slices = tensor_slices(
         path,
-        &bytes,
+        body,
         header_end,
         n,
         sh_coeffs,
@@ -320,14 +378,52 @@ pub fn load_model(path: &Path) -> Result<(Model, serde_json::Value), ModelError>
     };
     let mut screws = header.screws;
     set_screw_axes(path, &mut screws, slices[6])?;
+    let min_confidence = match (header.min_confidence, sealed) {
+        (Some(c), _) => c,
+        (None, false) => crate::ACTIVE_CONFIDENCE,
+        (None, true) => {
+            return Err(format_error(
+                path,
+                "the header has no `min_confidence`, which version 4 requires",
+            ));
+        }
+    };
     let model = Model {
         gaussians,
         screws,
         angles: header.angles,
         sh_degree: header.sh_degree,
+        min_confidence,
     };
     check_model(&model).map_err(|e| invalid(path, e))?;
     Ok((model, header.extra))
+}
+
+/// The bytes a version 4 file's checksum covers, after checking it.
+fn checked_payload<'a>(
+    path: &Path,
+    bytes: &'a [u8],
+    header_end: usize,
+) -> Result<&'a [u8], ModelError> {
+    if bytes.len() < header_end + CHECKSUM_LEN {
+        return Err(format_error(
+            path,
+            "file truncated: no room for the checksum after the header",
+        ));
+    }
+    let (payload, stored) = bytes.split_at(bytes.len() - CHECKSUM_LEN);
+    let stored = u32::from_le_bytes(stored.try_into().expect("4 bytes"));
+    let computed = crc32fast::hash(payload);
+    if stored != computed {
+        return Err(format_error(
+            path,
+            format!(
+                "the file is damaged or truncated: its contents have CRC-32 {computed:08x}, \
+                 but it stores {stored:08x}"
+            ),
+        ));
+    }
+    Ok(payload)
 }
 
 /// The JSON header, checked against the preamble, and where it ends.
@@ -617,10 +713,25 @@ mod tests {
         u64::from_le_bytes(bytes[20..28].try_into().unwrap()) as usize
     }
 
-    /// Rewrites the header of the file at `path` with `edit`.
+    /// Stores the right checksum in a version 4 file's bytes, as a tool
+    /// that edits a file on purpose would.
+    fn reseal(bytes: &mut [u8]) {
+        let n = bytes.len() - CHECKSUM_LEN;
+        let crc = crc32fast::hash(&bytes[..n]);
+        bytes[n..].copy_from_slice(&crc.to_le_bytes());
+    }
+
+    /// Rewrites the header of the version 4 file at `path` with `edit`,
+    /// resealing it.
     fn edit_header(path: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
-        let bytes = std::fs::read(path).unwrap();
-        let hl = header_len(&bytes);
+        let mut out = rewritten(&std::fs::read(path).unwrap(), edit);
+        reseal(&mut out);
+        std::fs::write(path, out).unwrap();
+    }
+
+    /// The bytes with their header rewritten by `edit`, the rest as it was.
+    fn rewritten(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+        let hl = header_len(bytes);
         let mut h: serde_json::Value =
             serde_json::from_slice(&bytes[PREFIX_LEN..PREFIX_LEN + hl]).unwrap();
         edit(&mut h);
@@ -629,6 +740,22 @@ mod tests {
         out.extend_from_slice(&(json.len() as u64).to_le_bytes());
         out.extend_from_slice(&json);
         out.extend_from_slice(&bytes[PREFIX_LEN + hl..]);
+        out
+    }
+
+    /// Rewrites the version 4 file at `path` as the `version` (2 or 3)
+    /// file the same model had: no checksum, no `min_confidence`, and for
+    /// version 2 no angle map.
+    fn downgrade(path: &Path, version: u32) {
+        let bytes = std::fs::read(path).unwrap();
+        let mut out = rewritten(&bytes[..bytes.len() - CHECKSUM_LEN], |h| {
+            h["version"] = version.into();
+            h.as_object_mut().unwrap().remove("min_confidence");
+            if version == 2 {
+                h["angles"].as_object_mut().unwrap().remove("map");
+            }
+        });
+        out[16..20].copy_from_slice(&version.to_le_bytes());
         std::fs::write(path, out).unwrap();
     }
 
@@ -659,7 +786,8 @@ mod tests {
         let h: serde_json::Value =
             serde_json::from_slice(&bytes[PREFIX_LEN..PREFIX_LEN + header_len(&bytes)]).unwrap();
         assert_eq!(h["format"], "screwsplat-model");
-        assert_eq!(h["version"], 3);
+        assert_eq!(h["version"], 4);
+        assert_eq!(h["min_confidence"], 0.1);
         assert_eq!(h["angles"]["map"], "linear");
         assert_eq!(h["n_gaussians"], 300);
         assert_eq!(h["arrays"][4]["shape"], serde_json::json!([300, 16, 3]));
@@ -741,7 +869,7 @@ mod tests {
         std::fs::write(&path, bytes).unwrap();
         let msg = message(&load_model(&path).unwrap_err());
         assert!(
-            msg.contains("version 7") && msg.contains("version 3"),
+            msg.contains("version 7") && msg.contains("version 4"),
             "{msg}"
         );
     }
@@ -750,23 +878,70 @@ mod tests {
     fn version_2_reads_with_the_official_map_and_version_3_needs_one() {
         let dir = tempfile::tempdir().unwrap();
         let (path, m) = saved(&dir);
-        // A version 2 file: no map in its header, version 2 in both places.
-        edit_header(&path, |h| {
-            h["version"] = 2.into();
-            h["angles"].as_object_mut().unwrap().remove("map");
-        });
-        let mut bytes = std::fs::read(&path).unwrap();
-        bytes[16..20].copy_from_slice(&2u32.to_le_bytes());
-        std::fs::write(&path, &bytes).unwrap();
+        downgrade(&path, 2);
         let (back, _) = load_model(&path).unwrap();
         assert_eq!(back.angles.map(), crate::AngleMap::Sigmoid);
         assert_eq!(back.angles.raw, m.angles.raw);
+        assert_eq!(back.min_confidence, crate::ACTIVE_CONFIDENCE);
         // The same header as version 3 is refused: the map was lost.
+        let mut bytes = rewritten(&std::fs::read(&path).unwrap(), |h| h["version"] = 3.into());
         bytes[16..20].copy_from_slice(&3u32.to_le_bytes());
         std::fs::write(&path, &bytes).unwrap();
-        edit_header(&path, |h| h["version"] = 3.into());
         let msg = message(&load_model(&path).unwrap_err());
         assert!(msg.contains("`map`"), "{msg}");
+    }
+
+    #[test]
+    fn version_3_reads_with_the_default_cut_and_version_4_keeps_its_own() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("model.ssm");
+        let mut m = sample_model();
+        m.min_confidence = 0.05;
+        save_model(&path, &m, &serde_json::Value::Null).unwrap();
+        assert_eq!(load_model(&path).unwrap().0, m);
+        downgrade(&path, 3);
+        let (back, _) = load_model(&path).unwrap();
+        assert_eq!(back.min_confidence, crate::ACTIVE_CONFIDENCE);
+        assert_eq!(back.gaussians, m.gaussians);
+        // Version 4 must say which cut it was fitted with.
+        save_model(&path, &m, &serde_json::Value::Null).unwrap();
+        edit_header(&path, |h| {
+            h.as_object_mut().unwrap().remove("min_confidence");
+        });
+        let msg = message(&load_model(&path).unwrap_err());
+        assert!(msg.contains("no `min_confidence`"), "{msg}");
+        // A cut outside [0, 1] is neither written nor read.
+        m.min_confidence = 1.5;
+        let e = save_model(&path, &m, &serde_json::Value::Null).unwrap_err();
+        assert!(
+            message(&e).contains("threshold `min_confidence` is 1.5"),
+            "{e}"
+        );
+        m.min_confidence = 0.05;
+        save_model(&path, &m, &serde_json::Value::Null).unwrap();
+        edit_header(&path, |h| h["min_confidence"] = (-1.0).into());
+        let msg = message(&load_model(&path).unwrap_err());
+        assert!(msg.contains("is -1"), "{msg}");
+    }
+
+    #[test]
+    fn a_flipped_byte_anywhere_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let (path, _) = saved(&dir);
+        let clean = std::fs::read(&path).unwrap();
+        let data = PREFIX_LEN + header_len(&clean);
+        // In the tensors, where no other check could see it, and in the
+        // checksum itself.
+        for at in [data + 17, data + (clean.len() - data) / 2, clean.len() - 1] {
+            let mut bytes = clean.clone();
+            bytes[at] ^= 0x10;
+            std::fs::write(&path, &bytes).unwrap();
+            let msg = message(&load_model(&path).unwrap_err());
+            assert!(
+                msg.contains("model.ssm") && msg.contains("damaged") && msg.contains("CRC-32"),
+                "byte {at}: {msg}"
+            );
+        }
     }
 
     #[test]
@@ -780,7 +955,7 @@ mod tests {
         assert!(matches!(e, ModelError::Format { .. }), "{e}");
         let msg = message(&e);
         assert!(
-            msg.contains("version 1") && msg.contains("(w, v)") && msg.contains("version 3"),
+            msg.contains("version 1") && msg.contains("(w, v)") && msg.contains("version 4"),
             "{msg}"
         );
     }
@@ -806,7 +981,7 @@ mod tests {
         long.push(0);
         std::fs::write(&path, long).unwrap();
         let msg = message(&load_model(&path).unwrap_err());
-        assert!(msg.contains("1 unexpected bytes"), "{msg}");
+        assert!(msg.contains("damaged or truncated"), "{msg}");
     }
 
     #[test]
@@ -821,6 +996,7 @@ mod tests {
         let entry = 5 * 48 + 7;
         let mut bytes = clean.clone();
         bytes[sh + entry * 4..sh + entry * 4 + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+        reseal(&mut bytes);
         std::fs::write(&path, &bytes).unwrap();
         let e = load_model(&path).unwrap_err();
         let ModelError::InvalidModel { error, .. } = &e else {
@@ -836,8 +1012,9 @@ mod tests {
         assert!(message(&e).contains("`sh`"));
         // An infinite screw axis (the last tensor).
         let mut bytes = clean;
-        let at = bytes.len() - 8;
-        bytes[at..].copy_from_slice(&f64::INFINITY.to_le_bytes());
+        let at = bytes.len() - CHECKSUM_LEN - 8;
+        bytes[at..at + 8].copy_from_slice(&f64::INFINITY.to_le_bytes());
+        reseal(&mut bytes);
         std::fs::write(&path, &bytes).unwrap();
         let e = load_model(&path).unwrap_err();
         assert!(

@@ -18,6 +18,10 @@ fn move_gaussian(g: &mut PartGaussians, i: usize, t: &screwsplat_math::Rigid) {
     g.quats[i] = [out.w as f32, out.x as f32, out.y as f32, out.z as f32];
 }
 
+fn active_confidence() -> f32 {
+    crate::ACTIVE_CONFIDENCE
+}
+
 /// Part-aware Gaussians, screw primitives and joint angles for `K`
 /// configurations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,6 +34,11 @@ pub struct Model {
     pub angles: JointAngles,
     /// Active SH degree (raised during training).
     pub sh_degree: u32,
+    /// Screws with a confidence above this are active: rendered and
+    /// reported. The fit that made the model chose it (`--min-confidence`),
+    /// so every later render uses the same cut.
+    #[serde(default = "active_confidence")]
+    pub min_confidence: f32,
 }
 
 /// What [`Model::prune_screws`] did.
@@ -77,6 +86,17 @@ impl Model {
             screws,
             angles,
             sh_degree: 0,
+            min_confidence: crate::ACTIVE_CONFIDENCE,
+        }
+    }
+
+    /// What [`crate::replicate`] needs to render the model as fitted: its
+    /// confidence cut, the rasterizer's alpha cut and its active SH degree.
+    pub fn replicate_options(&self) -> crate::ReplicateOptions {
+        crate::ReplicateOptions {
+            active_gamma: self.min_confidence,
+            min_alpha: screwsplat_render::ALPHA_MIN,
+            sh_degree: self.sh_degree,
         }
     }
 

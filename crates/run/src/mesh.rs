@@ -20,7 +20,7 @@ use crate::view::{MASK_ALPHA, WHITE, render_gaussians};
 use glam::DVec3;
 use screwsplat_geometry::{Mesh, Tsdf, TsdfGrid, bounds_of};
 use screwsplat_math::{Camera, paper_rig};
-use screwsplat_model::{ACTIVE_CONFIDENCE, Model};
+use screwsplat_model::Model;
 use screwsplat_render::Gaussians;
 
 /// Settings of the meshing.
@@ -138,13 +138,13 @@ pub fn mesh_model(
 }
 
 /// Meshes of the whole model and of every part at `values`: the base and
-/// each part of a screw rendered in training (confidence above
-/// [`ACTIVE_CONFIDENCE`]). Parts without a visible Gaussian are left out. The
+/// each part of an active screw (confidence above the model's
+/// `min_confidence`, as in training). Parts without a visible Gaussian are left out. The
 /// whole model comes first, then the parts in index order.
 pub fn mesh_parts(model: &Model, values: &[f64], opts: &MeshOptions) -> Result<Vec<PartMesh>> {
     let mut out = vec![mesh_model(model, values, Selection::Whole, opts)?];
     for p in 0..model.gaussians.n_parts {
-        if p > 0 && model.screws.gamma(p - 1) <= ACTIVE_CONFIDENCE {
+        if p > 0 && model.screws.gamma(p - 1) <= model.min_confidence {
             continue;
         }
         match mesh_model(model, values, Selection::Part(p), opts) {

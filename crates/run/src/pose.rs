@@ -4,7 +4,7 @@
 //!
 //! - [`Selection::Whole`]: the model as training renders it. Every
 //!   part-aware Gaussian is replicated into its base copy and one copy per
-//!   active screw (confidence above [`ACTIVE_CONFIDENCE`]), each copy's opacity
+//!   active screw (confidence above the model's `min_confidence`), each copy's opacity
 //!   scaled by its part probability (and the screw's confidence), by
 //!   [`screwsplat_model::replicate`]; copy `j + 1` is then moved by
 //!   `exp([S_j] theta_j)`.
@@ -23,8 +23,8 @@
 use crate::error::{Result, RunError};
 use glam::{DQuat, DVec3};
 use screwsplat_math::{JointKind, Rigid};
-use screwsplat_model::{ACTIVE_CONFIDENCE, JointAngles, Model, ReplicateOptions, replicate};
-use screwsplat_render::{ALPHA_MIN, Gaussians, Labels, sh_coeffs_for_degree};
+use screwsplat_model::{JointAngles, Model, replicate};
+use screwsplat_render::{Gaussians, Labels, sh_coeffs_for_degree};
 use serde::{Deserialize, Serialize};
 
 /// Gaussians with an effective opacity below this do not count towards a
@@ -198,12 +198,8 @@ pub fn posed_gaussians(model: &Model, values: &[f64], selection: Selection) -> R
             // decides which copies exist and their opacity, and the motion
             // may use values outside the model's bounded angle range.
             let zero = JointAngles::new(1, &model.screws.kinds());
-            let opts = ReplicateOptions {
-                active_gamma: ACTIVE_CONFIDENCE,
-                min_alpha: ALPHA_MIN,
-                sh_degree: model.sh_degree,
-            };
-            let (mut out, map, _) = replicate(g, &model.screws, &zero, 0, &opts);
+            let (mut out, map, _) =
+                replicate(g, &model.screws, &zero, 0, &model.replicate_options());
             for (r, &p) in map.part.iter().enumerate() {
                 let m = &motions[p as usize];
                 if p == 0 {
@@ -276,7 +272,9 @@ pub fn visible_centres(g: &Gaussians, min_opacity: f32) -> Vec<DVec3> {
 mod tests {
     use super::*;
     use screwsplat_math::Screw;
+    use screwsplat_model::{ACTIVE_CONFIDENCE, ReplicateOptions};
     use screwsplat_model::{PartGaussians, ScrewPrimitive, Screws};
+    use screwsplat_render::ALPHA_MIN;
 
     /// Three Gaussians, one mostly on each part; a revolute screw about a
     /// vertical axis through (0.1, 0, 0) and a prismatic one along y.
@@ -305,6 +303,7 @@ mod tests {
             screws,
             angles,
             sh_degree: 1,
+            min_confidence: ACTIVE_CONFIDENCE,
         }
     }
 

@@ -150,6 +150,18 @@ fn check_agreement(model: &Model, report: &RunReport) -> std::result::Result<(),
             report.configurations.len()
         ));
     }
+    let mut listed: Vec<usize> = report.joints.iter().map(|j| j.screw).collect();
+    listed.sort_unstable();
+    let active: Vec<usize> = (0..model.screws.len())
+        .filter(|&j| model.screws.gamma(j) > model.min_confidence)
+        .collect();
+    if listed != active {
+        return Err(format!(
+            "its joints are screws {listed:?}, but the model's active screws (confidence above \
+             {}) are {active:?}",
+            model.min_confidence
+        ));
+    }
     for (i, j) in report.joints.iter().enumerate() {
         let n_screws = model.screws.len();
         if j.screw >= n_screws {
@@ -357,7 +369,11 @@ mod tests {
             ),
             (
                 Box::new(|r| r.joints[0].screw = 5),
-                "joint 0 names screw 5 but the model has 2",
+                "its joints are screws [1, 5]",
+            ),
+            (
+                Box::new(|r| drop(r.joints.pop())),
+                "but the model's active screws (confidence above 0.1) are [0, 1]",
             ),
             (
                 Box::new(|r| r.joints[1].kind = JointKind::Revolute),

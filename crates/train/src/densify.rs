@@ -519,6 +519,7 @@ mod tests {
             gaussians: g,
             screws,
             sh_degree: 0,
+            min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
         }
     }
 

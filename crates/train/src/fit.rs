@@ -198,6 +198,7 @@ impl<'a> Trainer<'a> {
             model.angles = JointAngles::for_screws(k, &model.screws);
         }
         model.angles.set_map(config.angle_map);
+        model.min_confidence = config.min_confidence;
         let base = LearningRates::default();
         let f = config.motion_lr_scale();
         let lr = LearningRates {

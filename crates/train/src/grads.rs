@@ -280,6 +280,7 @@ pub(crate) mod fixtures {
             gaussians: g,
             screws,
             sh_degree: 0,
+            min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
         }
     }
 

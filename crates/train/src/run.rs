@@ -150,6 +150,8 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
         ));
     }
     t.model = model;
+    // Checkpoints of format version 3 and older do not store the cut.
+    t.model.min_confidence = t.config.min_confidence;
     t.optimizer = opt;
     t.stats = stats;
     t.seed = start_seed(t.config.seed, meta.start);

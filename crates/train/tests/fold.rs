@@ -95,6 +95,7 @@ fn scene(extra: bool) -> Model {
         screws,
         angles,
         sh_degree: 0,
+        min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
     }
 }
 
@@ -207,6 +208,7 @@ fn with_static_screw(m: &Model) -> Model {
         screws,
         angles,
         sh_degree: m.sh_degree,
+        min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
     }
 }
 
@@ -296,6 +298,7 @@ fn drawers(merged: bool) -> Model {
         screws,
         angles,
         sh_degree: 0,
+        min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
     }
 }
 

@@ -83,6 +83,7 @@ fn hider() -> Model {
         screws,
         angles,
         sh_degree: 0,
+        min_confidence: screwsplat_model::ACTIVE_CONFIDENCE,
     }
 }
 
