@@ -308,6 +308,25 @@ mod tests {
     }
 
     #[test]
+    fn posing_renders_the_screws_the_fit_rendered() {
+        // A fit with --min-confidence 0.05 rendered a screw at 0.07 in
+        // training; posing must too, and must not at the default cut.
+        let mut m = model();
+        m.screws.items[1] = ScrewPrimitive::new(Screw::prismatic(DVec3::Y), 0.07);
+        let values = [0.0, 0.1];
+        let parts = |m: &Model| {
+            let g = posed_gaussians(m, &values, Selection::Whole).unwrap();
+            let mut seen: Vec<u16> = g.labels.unwrap().ids;
+            seen.sort_unstable();
+            seen.dedup();
+            seen
+        };
+        assert_eq!(parts(&m), vec![0, 1]);
+        m.min_confidence = 0.05;
+        assert_eq!(parts(&m), vec![0, 1, 2]);
+    }
+
+    #[test]
     fn posing_at_a_configuration_reproduces_replication() {
         let m = model();
         let opts = ReplicateOptions {
