@@ -141,9 +141,7 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     for t in 0..take {
         let f = &conf.frames[t * n / take];
         views.cams.push(f.camera);
-        views
-            .targets
-            .push(screwsplat_eval::metrics::target_over_white(&f.image));
+        views.targets.push(f.rgb_over_white());
     }
     let obj = Objective {
         model: &model,

@@ -43,6 +43,22 @@ pub struct Frame {
     pub segmentation: Option<GrayImage>,
 }
 
+impl Frame {
+    /// The image composited over white, `[y][x][channel]` in `[0, 1]`:
+    /// what a fit renders against, since every fit renders on white.
+    pub fn rgb_over_white(&self) -> Vec<f32> {
+        let img = &self.image;
+        let mut out = Vec::with_capacity(img.width() as usize * img.height() as usize * 3);
+        for p in img.pixels() {
+            let a = p.0[3] as f32 / 255.0;
+            for c in 0..3 {
+                out.push(p.0[c] as f32 / 255.0 * a + (1.0 - a));
+            }
+        }
+        out
+    }
+}
+
 /// The frames of one joint configuration.
 #[derive(Debug, Clone)]
 pub struct Configuration {

@@ -402,19 +402,6 @@ pub fn psnr_capped(render: &[f32], target: &[f32]) -> Result<f64> {
         .map_err(|e| EvalError::Options(format!("PSNR needs two finite images of one size: {e}")))
 }
 
-/// The image of a frame composited over white, `[y][x][channel]` in
-/// `[0, 1]` (what training fits).
-pub fn target_over_white(img: &image::RgbaImage) -> Vec<f32> {
-    let mut out = Vec::with_capacity(img.width() as usize * img.height() as usize * 3);
-    for p in img.pixels() {
-        let a = p.0[3] as f32 / 255.0;
-        for c in 0..3 {
-            out.push(p.0[c] as f32 / 255.0 * a + (1.0 - a));
-        }
-    }
-    out
-}
-
 /// The training configurations `(k, k + 1)` an evaluation configuration
 /// lies between (see the module documentation).
 pub fn neighbours(ds: &Dataset, eval: &Configuration) -> Result<(usize, usize)> {
@@ -710,7 +697,7 @@ pub fn appearance_metrics(
             }
             let view = render_gaussians(&g, &f.camera, WHITE)?;
             let render: Vec<f32> = view.rgb.iter().map(|v| v.clamp(0.0, 1.0)).collect();
-            let target = target_over_white(&f.image);
+            let target = f.rgb_over_white();
             let p = psnr_capped(&render, &target)?;
             if p >= PSNR_CAP_DB {
                 capped += 1;

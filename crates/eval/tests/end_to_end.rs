@@ -6,7 +6,7 @@
 
 use glam::DVec3;
 use screwsplat_data::Dataset;
-use screwsplat_eval::metrics::{PSNR_CAP_DB, target_over_white};
+use screwsplat_eval::metrics::PSNR_CAP_DB;
 use screwsplat_eval::{
     EvalError, MetricsOptions, evaluate, read_metrics, table_header, table_row, write_metrics,
 };
@@ -474,6 +474,6 @@ fn views_write_files_that_read_back() {
     assert!(e.to_string().contains("segmentation has 767 values"), "{e}");
     // Rendered at the training configuration, the model looks like the
     // part layout of the dataset image: opaque where the object is.
-    let target = target_over_white(&frame.image);
+    let target = frame.rgb_over_white();
     assert_eq!(target.len(), v.rgb.len());
 }

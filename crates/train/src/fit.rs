@@ -9,7 +9,6 @@ use crate::log::LogRecord;
 use crate::report::WEAK_FOLD_COST;
 use crate::schedule::{Frozen, LearningRates};
 use crate::step::{Posed, RenderStep, StepGrads};
-use crate::target::target_rgb;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -311,7 +310,7 @@ impl<'a> Trainer<'a> {
         let (ci, fi) = self.frame_at(step);
         let frame = &self.dataset.configurations[ci].frames[fi];
         let cam: Camera = frame.camera;
-        let target = target_rgb(&frame.image);
+        let target = frame.rgb_over_white();
         let ropts = self.replicate_options();
         let m = &self.model;
         let posed = Posed::new(m, &m.angles, ci, &ropts);

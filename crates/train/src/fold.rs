@@ -17,7 +17,6 @@
 //! all), the cheapest fold is applied when its relative loss
 //! increase is below a tolerance, and this repeats until no fold is cheap.
 
-use crate::target::target_rgb;
 use screwsplat_data::Dataset;
 use screwsplat_math::JointKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
@@ -86,7 +85,7 @@ impl<'a> FoldViews<'a> {
             for t in 0..take {
                 let fi = t * n / take;
                 if fi < n {
-                    views.push((ci, fi, target_rgb(&c.frames[fi].image)));
+                    views.push((ci, fi, c.frames[fi].rgb_over_white()));
                 }
             }
         }

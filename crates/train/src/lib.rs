@@ -18,7 +18,6 @@ pub mod run;
 pub mod schedule;
 pub mod split;
 pub mod step;
-mod target;
 
 pub use config::{Preset, Schedule, Spawn, TrainConfig};
 pub use fit::{StepInfo, TrainError, Trainer};

@@ -538,7 +538,7 @@ fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
                         step: t.step,
                         message: e.to_string(),
                     })?;
-            let target = crate::target::target_rgb(&f.image);
+            let target = f.rgb_over_white();
             sum += screwsplat_render::psnr(&out.images.rgb, &target).map_err(|e| {
                 TrainError::Render {
                     step: t.step,
