@@ -367,6 +367,12 @@ fn fit_dataset(
     quiet: bool,
     init: Option<screwsplat_model::PartGaussians>,
 ) -> Result<RunReport> {
+    if resume && !force && screwsplat_train::run::is_finished(out) {
+        println!(
+            "{} holds a finished fit: nothing to resume (its report and model are left as they are)",
+            out.display()
+        );
+    }
     let total = config.fit_steps();
     let pb = if quiet {
         ProgressBar::hidden()

@@ -156,7 +156,20 @@ fn errors_are_clear() {
         !ok && err.contains("--initial 6 is more than --calls 5"),
         "{err}"
     );
-    for (flag, bad) in [("--refit-steps", "100001"), ("--split-gain", "-1")] {
+    // Every number flag of a fit is checked when parsed, before any work.
+    for (flag, bad) in [
+        ("--refit-steps", "100001"),
+        ("--split-gain", "-1"),
+        ("--beta", "nan"),
+        ("--min-confidence", "1.5"),
+        ("--lambda-dssim", "2"),
+        ("--sh-degree", "4"),
+        ("--iterations", "0"),
+        ("--motion-lr-scale", "0"),
+        ("--scene-extent", "-1"),
+        ("--fold-tolerance", "inf"),
+        ("--min-range-revolute", "-0.1"),
+    ] {
         let arg = format!("{flag}={bad}");
         let (ok, _, err) = screwsplat(&["fit", "/no/such/dataset", "--out", "x", &arg]);
         assert!(

@@ -2,6 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
+const OPTIMIZER_PREFIX: &str = "checkpoint-";
+const OPTIMIZER_SUFFIX: &str = ".opt";
+
 /// Files of a run folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunPaths {
@@ -9,8 +12,11 @@ pub struct RunPaths {
     pub model: PathBuf,
     /// The latest checkpoint of the model.
     pub checkpoint: PathBuf,
-    /// The optimiser state of that checkpoint.
+    /// The optimiser state of a checkpoint written before optimiser files
+    /// were named by step ([`RunPaths::optimizer_at`]).
     pub optimizer: PathBuf,
+    /// Held locked by the process that writes the run.
+    pub lock: PathBuf,
     /// The report.
     pub report: PathBuf,
     /// Training curves, one JSON record per line.
@@ -34,6 +40,7 @@ impl RunPaths {
             model: run.join("model.ssm"),
             checkpoint: run.join("checkpoint.ssm"),
             optimizer: run.join("checkpoint.opt"),
+            lock: run.join("run.lock"),
             report: run.join("report.json"),
             log: run.join("train_log.jsonl"),
             curves: run.join("curves.png"),
@@ -42,6 +49,24 @@ impl RunPaths {
             summary: run.join("summary.png"),
             starts: run.join("starts"),
         }
+    }
+
+    /// The optimiser state of the checkpoint at `step`. Named by step so
+    /// that the previous checkpoint's stays whole until the new model has
+    /// replaced the old one: model and optimiser state change together.
+    pub fn optimizer_at(&self, step: u64) -> PathBuf {
+        self.optimizer
+            .with_file_name(format!("{OPTIMIZER_PREFIX}{step:09}{OPTIMIZER_SUFFIX}"))
+    }
+
+    /// Whether `name` is the file name of an optimiser state of this run
+    /// folder ([`RunPaths::optimizer_at`] or the older single name).
+    pub fn is_optimizer_name(name: &str) -> bool {
+        name == "checkpoint.opt"
+            || name
+                .strip_prefix(OPTIMIZER_PREFIX)
+                .and_then(|r| r.strip_suffix(OPTIMIZER_SUFFIX))
+                .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
     }
 
     /// The folder of start `i` (a run folder of its own).

@@ -35,16 +35,16 @@ pub struct TrainConfig {
     #[arg(long, value_enum, default_value_t = Preset::Fast, help_heading = "Schedule")]
     pub preset: Preset,
     /// Total optimisation steps (default: 30000 for paper, 8000 for fast).
-    #[arg(long, help_heading = "Schedule")]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..), help_heading = "Schedule")]
     pub iterations: Option<u64>,
     /// Seed for every random choice.
     #[arg(long, default_value_t = 0, help_heading = "Schedule")]
     pub seed: u64,
     /// Parsimony weight beta.
-    #[arg(long, default_value_t = 0.002, help_heading = "Loss")]
+    #[arg(long, default_value_t = 0.002, value_parser = non_negative_f32, help_heading = "Loss")]
     pub beta: f32,
     /// Weight of D-SSIM in the image loss.
-    #[arg(long, default_value_t = 0.2, help_heading = "Loss")]
+    #[arg(long, default_value_t = 0.2, value_parser = unit_f32, help_heading = "Loss")]
     pub lambda_dssim: f32,
     /// ScrewSpawn ablation: one screw of this type, confidence fixed at 1, no parsimony.
     #[arg(long, value_enum, help_heading = "Model")]
@@ -53,7 +53,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 10_000, help_heading = "Model")]
     pub init_gaussians: usize,
     /// Initial Gaussians are uniform in [-e, e]^3.
-    #[arg(long, default_value_t = 0.5, help_heading = "Model")]
+    #[arg(long, default_value_t = 0.5, value_parser = positive_f32, help_heading = "Model")]
     pub init_extent: f32,
     /// Revolute screw primitives at the start.
     #[arg(long, default_value_t = 8, help_heading = "Model")]
@@ -62,7 +62,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 8, help_heading = "Model")]
     pub prismatic_screws: usize,
     /// Highest SH degree.
-    #[arg(long, default_value_t = 3, help_heading = "Model")]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=3), help_heading = "Model")]
     pub sh_degree: u32,
     /// Raise the SH degree every this many steps (paper preset).
     #[arg(long, default_value_t = 1000, help_heading = "Schedule")]
@@ -80,10 +80,10 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 3000, help_heading = "Densification")]
     pub opacity_reset_every: u64,
     /// Positional gradient threshold for densification.
-    #[arg(long, default_value_t = 0.0006, help_heading = "Densification")]
+    #[arg(long, default_value_t = 0.0006, value_parser = positive_f32, help_heading = "Densification")]
     pub grad_threshold: f32,
     /// Scene extent used by densification and the position learning rate.
-    #[arg(long, default_value_t = 2.0, help_heading = "Densification")]
+    #[arg(long, default_value_t = 2.0, value_parser = positive_f32, help_heading = "Densification")]
     pub scene_extent: f32,
     /// Periodic re-initialisation steps (paper preset).
     #[arg(long, value_delimiter = ',', default_values_t = [1500u64, 4500, 7500, 10500], help_heading = "Screws")]
@@ -92,13 +92,13 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 20_001, help_heading = "Screws")]
     pub screw_prune_at: u64,
     /// Screws at or below this confidence are pruned, and not rendered while training.
-    #[arg(long, default_value_t = screwsplat_model::ACTIVE_CONFIDENCE, help_heading = "Screws")]
+    #[arg(long, default_value_t = screwsplat_model::ACTIVE_CONFIDENCE, value_parser = unit_f32, help_heading = "Screws")]
     pub min_confidence: f32,
     /// Revolute screws whose angle range is at or below this (rad) are pruned.
-    #[arg(long, default_value_t = 0.1, help_heading = "Screws")]
+    #[arg(long, default_value_t = 0.1, value_parser = non_negative, help_heading = "Screws")]
     pub min_range_revolute: f64,
     /// Prismatic screws whose range is at or below this (scene units) are pruned.
-    #[arg(long, default_value_t = 0.03, help_heading = "Screws")]
+    #[arg(long, default_value_t = 0.03, value_parser = non_negative, help_heading = "Screws")]
     pub min_range_prismatic: f64,
     /// At the pruning step, also fold away each screw whose Gaussians can go
     /// to the base or to a parallel screw of the same type while the image
@@ -164,14 +164,14 @@ pub struct TrainConfig {
     pub select_at: u64,
     /// Multiplier on the learning rates of joint angles, screws and
     /// confidences (default 1, the official rates).
-    #[arg(long, help_heading = "Schedule")]
+    #[arg(long, value_parser = positive_f32, help_heading = "Schedule")]
     pub motion_lr_scale: Option<f32>,
     /// A further multiplier on the joint-angle learning rate alone (default:
     /// 1 for paper, 2 for fast). The fast schedule puts re-initialisations
     /// 3.75 times closer, and a door that swings through 80 degrees needs its
     /// angles to travel that far between two of them; raising the screw and
     /// confidence rates as well splits a laptop lid over several screws.
-    #[arg(long, help_heading = "Schedule")]
+    #[arg(long, value_parser = positive_f32, help_heading = "Schedule")]
     pub angle_lr_scale: Option<f32>,
     /// After screw pruning, keep refining screws and joint values (the
     /// official code freezes them there) with every Gaussian given to its
@@ -182,11 +182,11 @@ pub struct TrainConfig {
     /// Learning-rate factor of screws and joint values when the joint
     /// refinement starts; it decays log-linearly to `--refine-lr-end` at
     /// the last step.
-    #[arg(long, default_value_t = 1.0, help_heading = "Screws")]
+    #[arg(long, default_value_t = 1.0, value_parser = positive_f32, help_heading = "Screws")]
     #[serde(default = "one")]
     pub refine_lr_start: f32,
     /// Learning-rate factor of screws and joint values at the last step.
-    #[arg(long, default_value_t = 0.01, help_heading = "Screws")]
+    #[arg(long, default_value_t = 0.01, value_parser = positive_f32, help_heading = "Screws")]
     #[serde(default = "one_hundredth")]
     pub refine_lr_end: f32,
     /// How joint values follow their parameters: `linear` (any angle, any
@@ -256,8 +256,36 @@ impl TrainConfig {
         for (name, v) in [
             ("fold_tolerance", self.fold_tolerance),
             ("split_gain", self.split_gain),
+            ("min_range_revolute", self.min_range_revolute),
+            ("min_range_prismatic", self.min_range_prismatic),
+            ("beta", self.beta as f64),
         ] {
             finite_non_negative(v).map_err(|e| format!("{name}: {e}"))?;
+        }
+        for (name, v) in [
+            ("lambda_dssim", self.lambda_dssim),
+            ("min_confidence", self.min_confidence),
+        ] {
+            in_unit(v).map_err(|e| format!("{name}: {e}"))?;
+        }
+        for (name, v) in [
+            ("init_extent", Some(self.init_extent)),
+            ("grad_threshold", Some(self.grad_threshold)),
+            ("scene_extent", Some(self.scene_extent)),
+            ("refine_lr_start", Some(self.refine_lr_start)),
+            ("refine_lr_end", Some(self.refine_lr_end)),
+            ("motion_lr_scale", self.motion_lr_scale),
+            ("angle_lr_scale", self.angle_lr_scale),
+        ] {
+            if let Some(v) = v {
+                positive(v).map_err(|e| format!("{name}: {e}"))?;
+            }
+        }
+        if self.sh_degree > 3 {
+            return Err(format!("sh_degree: {} is above 3", self.sh_degree));
+        }
+        if self.iterations == Some(0) {
+            return Err("iterations: 0 steps fit nothing".into());
         }
         if !(1..=MAX_STARTS as u64).contains(&self.starts) {
             return Err(format!(
@@ -289,6 +317,42 @@ fn non_negative(s: &str) -> Result<f64, String> {
         .parse()
         .map_err(|e| format!("{s:?} is not a number: {e}"))?;
     finite_non_negative(v)
+}
+
+fn non_negative_f32(s: &str) -> Result<f32, String> {
+    non_negative(s).map(|v| v as f32)
+}
+
+/// A number in `[0, 1]`: a weight or a probability.
+fn unit_f32(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    in_unit(v)
+}
+
+fn in_unit(v: f32) -> Result<f32, String> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} must be a number in [0, 1]"))
+    }
+}
+
+/// A finite number above zero: a size, a threshold or a rate factor.
+fn positive_f32(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    positive(v)
+}
+
+fn positive(v: f32) -> Result<f32, String> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} must be a finite number above 0"))
+    }
 }
 
 fn finite_non_negative(v: f64) -> Result<f64, String> {

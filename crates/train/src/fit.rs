@@ -25,17 +25,18 @@ pub enum TrainError {
     #[error("{0}")]
     Dataset(String),
     /// A value became NaN or infinite.
-    #[error(
-        "step {step}: {what} became non-finite; the last checkpoint (step {checkpoint}) is intact"
-    )]
+    #[error("step {step}: {what} became non-finite; {}", checkpoint_note(*.checkpoint))]
     NonFinite {
         /// Step at which it happened.
         step: u64,
         /// Which parameter group or value.
         what: String,
-        /// Step of the last checkpoint written.
+        /// Step of the last checkpoint written (0: none yet).
         checkpoint: u64,
     },
+    /// The fit ran to its end but its model shows nothing.
+    #[error("{0}")]
+    Empty(String),
     /// Rendering failed.
     #[error("step {step}: rendering failed: {message}")]
     Render {
@@ -47,6 +48,14 @@ pub enum TrainError {
     /// Reading or writing run files failed.
     #[error("{0}")]
     Io(String),
+}
+
+fn checkpoint_note(step: u64) -> String {
+    if step == 0 {
+        "no checkpoint was written yet".into()
+    } else {
+        format!("the last checkpoint (step {step}) is intact")
+    }
 }
 
 /// Phase of the schedule a step belongs to.

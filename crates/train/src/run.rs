@@ -84,9 +84,19 @@ fn save_checkpoint(
     meta: &CheckpointMeta,
 ) -> Result<(), TrainError> {
     let p = RunPaths::new(dir);
-    crate::optimizer_state::save_state(&p.optimizer, &t.optimizer, &t.stats)
-        .map_err(|e| io_err(&p.optimizer, e))?;
+    // The optimiser state gets a file of its own step, so the last
+    // checkpoint's pair stays whole until the new model names the new
+    // state: a kill at any instant leaves one consistent pair.
+    let opt_path = p.optimizer_at(t.step);
+    crate::optimizer_state::save_state(&opt_path, &t.optimizer, &t.stats)
+        .map_err(|e| io_err(&opt_path, e))?;
+    let opt_name = opt_path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .expect("a name of our own")
+        .to_string();
     let extra = serde_json::json!({
+        "optimizer": opt_name,
         "step": t.step,
         "seconds": seconds,
         "folds": t.folds,
@@ -99,8 +109,24 @@ fn save_checkpoint(
         "select_window": [meta.window.0, meta.window.1],
     });
     // The model is written last: a checkpoint counts once its model exists
-    // and names the step the optimiser file was saved at.
-    save_model(&p.checkpoint, &t.model, &extra).map_err(|e| io_err(&p.checkpoint, e))
+    // and names the optimiser file saved with it.
+    save_model(&p.checkpoint, &t.model, &extra).map_err(|e| io_err(&p.checkpoint, e))?;
+    remove_optimizer_files(dir, Some(&opt_name))
+}
+
+/// Removes the optimiser states in `dir` other than `keep`: those of older
+/// checkpoints, which no model names any more.
+fn remove_optimizer_files(dir: &Path, keep: Option<&str>) -> Result<(), TrainError> {
+    let entries = std::fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
+    for e in entries {
+        let e = e.map_err(|e| io_err(dir, e))?;
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        if RunPaths::is_optimizer_name(name) && Some(name) != keep {
+            std::fs::remove_file(e.path()).map_err(|err| io_err(&e.path(), err))?;
+        }
+    }
+    Ok(())
 }
 
 /// Loads the checkpoint in `dir` into `t`; returns the seconds spent so far
@@ -108,8 +134,46 @@ fn save_checkpoint(
 fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMeta), TrainError> {
     let p = RunPaths::new(dir);
     let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
+    let opt_path = match extra.get("optimizer") {
+        // Checkpoints of older versions kept one optimiser file.
+        None => p.optimizer.clone(),
+        Some(v) => match v.as_str() {
+            Some(name) if RunPaths::is_optimizer_name(name) => p.optimizer.with_file_name(name),
+            _ => {
+                return Err(io_err(
+                    &p.checkpoint,
+                    format!("it names no optimiser file of this folder ({v})"),
+                ));
+            }
+        },
+    };
     let (opt, stats): (ModelOptimizer, DensifyStats) =
-        crate::optimizer_state::load_state(&p.optimizer).map_err(|e| io_err(&p.optimizer, e))?;
+        crate::optimizer_state::load_state(&opt_path).map_err(|e| io_err(&opt_path, e))?;
+    // Refused rather than resumed: a state of another step would train on
+    // silently (or fail far from here) with moments of other Gaussians.
+    let mismatch = opt
+        .check_shapes(&model)
+        .err()
+        .map(|e| e.to_string())
+        .or_else(|| {
+            (stats.len() != model.gaussians.len()).then(|| {
+                format!(
+                    "its densification statistics cover {} Gaussians, the model has {}",
+                    stats.len(),
+                    model.gaussians.len()
+                )
+            })
+        });
+    if let Some(why) = mismatch {
+        return Err(io_err(
+            &opt_path,
+            format!(
+                "does not belong to {} ({why}): the two were written at different steps; \
+                 start the fit again with --force",
+                p.checkpoint.display()
+            ),
+        ));
+    }
     if model.n_configs() != t.dataset.configurations.len() {
         return Err(TrainError::Dataset(format!(
             "the checkpoint {} has {} configurations but the dataset has {}",
@@ -376,15 +440,38 @@ pub fn fit(
     let dir = &opts.run_dir;
     let p = RunPaths::new(dir);
     let starts_dir = p.starts.clone();
+    if opts.resume && opts.force {
+        return Err(TrainError::Io(
+            "--resume continues a run and --force starts it over: give one of them".into(),
+        ));
+    }
     std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    // Held until the fit returns: a second fit into the folder is refused.
+    let _lock = lock_run(&p)?;
     let mut config = opts.config.clone();
     if opts.resume {
         let text = std::fs::read_to_string(&p.config).map_err(|e| io_err(&p.config, e))?;
         config = serde_json::from_str(&text).map_err(|e| io_err(&p.config, e))?;
-    } else if (p.checkpoint.exists() || starts_dir.exists()) && !opts.force {
+        if let Some(rep) = finished(&p)? {
+            return Ok(rep);
+        }
+    } else if !opts.force
+        && let Some(f) = [
+            &p.checkpoint,
+            &starts_dir,
+            &p.config,
+            &p.log,
+            &p.report,
+            &p.model,
+        ]
+        .into_iter()
+        .find(|f| f.exists())
+    {
         return Err(TrainError::Io(format!(
-            "{} already holds a run (use --resume to continue it or --force to start over)",
-            dir.display()
+            "{} already holds a run ({} exists; use --resume to continue it or --force to \
+             start over)",
+            dir.display(),
+            f.display()
         )));
     }
     if config.spawn.is_some() {
@@ -437,11 +524,11 @@ pub fn fit(
                     // the starts keep their logs.
                     for i in 0..n_starts {
                         let sp = RunPaths::new(&p.start(i));
-                        for f in [&sp.checkpoint, &sp.optimizer] {
-                            if f.exists() {
-                                std::fs::remove_file(f).map_err(|e| io_err(f, e))?;
-                            }
+                        if sp.checkpoint.exists() {
+                            std::fs::remove_file(&sp.checkpoint)
+                                .map_err(|e| io_err(&sp.checkpoint, e))?;
                         }
+                        remove_optimizer_files(&p.start(i), None)?;
                     }
                 }
             }
@@ -487,7 +574,7 @@ pub fn fit(
         "step": t.step,
     });
     save_model(&p.model, &t.model, &extra).map_err(|e| io_err(&p.model, e))?;
-    let train_psnr = training_psnr(&t)?;
+    let (train_psnr, blank_psnr) = training_psnr(&t)?;
     let rep = report(
         &t,
         opts,
@@ -506,7 +593,94 @@ pub fn fit(
             .map_err(|e| io_err(&p.curves, e))?;
         write_atomic(&p.curves, &png)?;
     }
+    check_not_empty(&t.model, train_psnr, blank_psnr)?;
     Ok(rep)
+}
+
+/// Refuses a fit whose model shows nothing: no Gaussian above the alpha
+/// cut, or training images matched no better than by the white background
+/// alone. The files are written, for a look at what went wrong.
+fn check_not_empty(
+    model: &screwsplat_model::Model,
+    psnr: f64,
+    blank: f64,
+) -> Result<(), TrainError> {
+    let g = &model.gaussians;
+    let visible = (0..g.len())
+        .filter(|&i| g.opacity(i) >= screwsplat_render::ALPHA_MIN)
+        .count();
+    if visible == 0 {
+        return Err(TrainError::Empty(format!(
+            "the fit ended with no visible Gaussian ({} in all): the schedule is too short or \
+             the images show nothing to fit",
+            g.len()
+        )));
+    }
+    // Written so that a NaN PSNR counts as showing nothing.
+    let better = psnr > blank;
+    if !better {
+        return Err(TrainError::Empty(format!(
+            "the fit matches the training images no better than a blank white picture \
+             (PSNR {psnr:.2} dB against {blank:.2} dB): the schedule is too short or the \
+             images show nothing to fit"
+        )));
+    }
+    Ok(())
+}
+
+/// The report of a finished run in `p`, which a resume leaves as it is.
+fn finished(p: &RunPaths) -> Result<Option<RunReport>, TrainError> {
+    if !(p.report.exists() && p.model.exists()) {
+        return Ok(None);
+    }
+    screwsplat_run::read_report(&p.report)
+        .map(Some)
+        .map_err(|e| TrainError::Io(e.to_string()))
+}
+
+/// Whether [`fit`] found the run finished, so a resume did nothing.
+pub fn is_finished(run_dir: &Path) -> bool {
+    let p = RunPaths::new(run_dir);
+    p.report.exists() && p.model.exists()
+}
+
+/// Locks the run folder for this process: an advisory lock on its lock
+/// file, released when the returned file is dropped (or the process
+/// ends, however it ends). The file holds the holder's process id, so a
+/// refused fit can say which process has the folder.
+fn lock_run(p: &RunPaths) -> Result<std::fs::File, TrainError> {
+    use std::io::{Read, Seek, Write};
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&p.lock)
+        .map_err(|e| io_err(&p.lock, e))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut holder = String::new();
+            let _ = f.read_to_string(&mut holder);
+            let holder = holder.trim();
+            let who = if holder.is_empty() {
+                "another process".to_string()
+            } else {
+                format!("process {holder}")
+            };
+            return Err(TrainError::Io(format!(
+                "{} is in use by another fit ({who} holds {}); wait for it to end or choose \
+                 another --out",
+                p.lock.parent().unwrap_or(&p.lock).display(),
+                p.lock.display()
+            )));
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io_err(&p.lock, e)),
+    }
+    f.set_len(0).map_err(|e| io_err(&p.lock, e))?;
+    f.rewind().map_err(|e| io_err(&p.lock, e))?;
+    writeln!(f, "{}", std::process::id()).map_err(|e| io_err(&p.lock, e))?;
+    Ok(f)
 }
 
 /// A fresh single start begins from the given Gaussians, if any.
@@ -517,15 +691,16 @@ fn init_gaussians(t: &mut Trainer<'_>, opts: &FitOptions) -> Result<(), TrainErr
     Ok(())
 }
 
-/// Mean PSNR of the model over every training image.
-fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
+/// Mean PSNR of the model over every training image, and of a blank white
+/// picture (the background alone) for comparison.
+fn training_psnr(t: &Trainer<'_>) -> Result<(f64, f64), TrainError> {
     let backend = CpuBackend;
     let opts = screwsplat_model::ReplicateOptions {
         active_gamma: t.config.min_confidence,
         min_alpha: t.raster.alpha_min,
         sh_degree: t.model.sh_degree,
     };
-    let mut sum = 0.0;
+    let (mut sum, mut blank) = (0.0, 0.0);
     let mut n = 0usize;
     for (ci, c) in t.dataset.configurations.iter().enumerate() {
         let m = &t.model;
@@ -539,16 +714,19 @@ fn training_psnr(t: &Trainer<'_>) -> Result<f64, TrainError> {
                         message: e.to_string(),
                     })?;
             let target = f.rgb_over_white();
-            sum += screwsplat_render::psnr(&out.images.rgb, &target).map_err(|e| {
-                TrainError::Render {
+            let psnr = |rgb: &[f32]| {
+                screwsplat_render::psnr(rgb, &target).map_err(|e| TrainError::Render {
                     step: t.step,
                     message: e.to_string(),
-                }
-            })?;
+                })
+            };
+            sum += psnr(&out.images.rgb)?;
+            blank += psnr(&vec![1.0; target.len()])?;
             n += 1;
         }
     }
-    Ok(sum / n.max(1) as f64)
+    let n = n.max(1) as f64;
+    Ok((sum / n, blank / n))
 }
 
 fn report(

@@ -23,6 +23,13 @@ fn config() -> TrainConfig {
     TrainConfig {
         iterations: Some(60),
         init_gaussians: 400,
+        // Few screws, so that each Gaussian's share of a part is visible
+        // within 60 steps and the fit does not end empty.
+        init_extent: 0.25,
+        revolute_screws: 1,
+        prismatic_screws: 1,
+        starts: 1,
+        opacity_reset_every: 1_000_000,
         checkpoint_every: 20,
         log_every: 10,
         // Scaled by 60/30000: densification from step 4 every 2 steps,

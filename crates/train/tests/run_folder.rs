@@ -1,0 +1,216 @@
+//! A run folder cannot be lost or silently wrong: a kill between the
+//! writes of a checkpoint, a second fit into the same folder, a resume of
+//! a finished run and a fit that ends showing nothing.
+
+use screwsplat_data::Dataset;
+use screwsplat_synth::{ObjectSource, SynthOptions, load_object, synthesize};
+use screwsplat_train::{FitOptions, TrainConfig, fit};
+use std::path::Path;
+
+fn tiny() -> Dataset {
+    let opts = SynthOptions {
+        width: 32,
+        height: 24,
+        configs: 2,
+        views: Some(6),
+        samples: 64,
+        ..SynthOptions::default()
+    };
+    let src = ObjectSource::parse("drawer").unwrap();
+    let obj = load_object(&src, &opts).unwrap();
+    synthesize(&obj, &src, &opts, &|_, _| {}).unwrap().dataset
+}
+
+/// The schedule of `tests/fit.rs`: 60 steps crossing every phase, a
+/// checkpoint every 20.
+fn opts(dir: &Path, resume: bool, stop_after: Option<u64>) -> FitOptions {
+    FitOptions {
+        config: TrainConfig {
+            iterations: Some(60),
+            init_gaussians: 400,
+            init_extent: 0.25,
+            revolute_screws: 1,
+            prismatic_screws: 1,
+            starts: 1,
+            checkpoint_every: 20,
+            log_every: 10,
+            densify_from: 2000,
+            densify_every: 1000,
+            reinit_at: vec![10_000],
+            screw_prune_at: 20_000,
+            // No opacity reset: 60 steps cannot bring the Gaussians back
+            // from one, and the fit would end empty.
+            opacity_reset_every: 1_000_000,
+            ..TrainConfig::default()
+        },
+        run_dir: dir.to_path_buf(),
+        resume,
+        force: !resume,
+        dataset_path: "memory".into(),
+        stop_after,
+        init: None,
+    }
+}
+
+fn optimizer_files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".opt"))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_kill_between_the_checkpoint_writes_resumes_from_the_last_whole_pair() {
+    let ds = tiny();
+    let (a, b, c) = (
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    );
+    let full = fit(&ds, &opts(a.path(), false, None), &mut |_| {}).unwrap();
+    fit(&ds, &opts(b.path(), false, Some(20)), &mut |_| {}).unwrap();
+    // One optimiser state, the one the checkpoint names.
+    assert_eq!(optimizer_files(b.path()), ["checkpoint-000000020.opt"]);
+    // What a kill after the optimiser write of step 40 and before the
+    // model's rename leaves: step 40's optimiser state beside step 20's
+    // checkpoint.
+    fit(&ds, &opts(c.path(), false, Some(40)), &mut |_| {}).unwrap();
+    for name in optimizer_files(c.path()) {
+        std::fs::copy(c.path().join(&name), b.path().join(&name)).unwrap();
+    }
+    let resumed = fit(&ds, &opts(b.path(), true, None), &mut |_| {}).unwrap();
+    assert_eq!(resumed.joints, full.joints);
+    let ma = std::fs::read(a.path().join("model.ssm")).unwrap();
+    let mb = std::fs::read(b.path().join("model.ssm")).unwrap();
+    assert!(
+        ma == mb,
+        "the resumed model differs from the uninterrupted one"
+    );
+    // The stray state went with the next checkpoint.
+    assert_eq!(optimizer_files(b.path()), ["checkpoint-000000060.opt"]);
+
+    // A pair that does not belong together (as an older version could
+    // leave) is refused with the reason, not resumed.
+    let d = tempfile::tempdir().unwrap();
+    fit(&ds, &opts(d.path(), false, Some(20)), &mut |_| {}).unwrap();
+    std::fs::copy(
+        c.path().join("checkpoint-000000040.opt"),
+        d.path().join("checkpoint-000000020.opt"),
+    )
+    .unwrap();
+    let err = fit(&ds, &opts(d.path(), true, None), &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("checkpoint-000000020.opt") && err.contains("does not belong to"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_second_fit_into_a_folder_in_use_is_refused_naming_the_holder() {
+    let ds = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    let (started_tx, started_rx) = std::sync::mpsc::channel();
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+    let (ds, dir_path) = (&ds, dir.path());
+    std::thread::scope(|s| {
+        let first = s.spawn(move || {
+            let mut told = false;
+            fit(ds, &opts(dir_path, false, Some(20)), &mut |_| {
+                if !told {
+                    told = true;
+                    started_tx.send(()).unwrap();
+                    go_rx.recv().unwrap();
+                }
+            })
+        });
+        started_rx.recv().unwrap();
+        let err = fit(ds, &opts(dir_path, false, Some(20)), &mut |_| {})
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            err.contains("in use by another fit")
+                && err.contains(&format!("process {}", std::process::id())),
+            "{err}"
+        );
+        go_tx.send(()).unwrap();
+        first.join().unwrap().unwrap();
+    });
+    // Released with the fit: the folder can be resumed.
+    fit(ds, &opts(dir.path(), true, Some(40)), &mut |_| {}).unwrap();
+}
+
+#[test]
+fn any_run_file_marks_a_folder_as_taken() {
+    let ds = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("config.json"), b"{}").unwrap();
+    let mut o = opts(dir.path(), false, Some(20));
+    o.force = false;
+    let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
+    assert!(
+        err.contains("already holds a run") && err.contains("config.json"),
+        "{err}"
+    );
+}
+
+#[test]
+fn resuming_a_finished_run_changes_nothing() {
+    let ds = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    let full = fit(&ds, &opts(dir.path(), false, None), &mut |_| {}).unwrap();
+    let files = [
+        "report.json",
+        "model.ssm",
+        "checkpoint.ssm",
+        "train_log.jsonl",
+    ];
+    let before: Vec<Vec<u8>> = files
+        .iter()
+        .map(|f| std::fs::read(dir.path().join(f)).unwrap())
+        .collect();
+    let again = fit(&ds, &opts(dir.path(), true, None), &mut |_| {}).unwrap();
+    assert_eq!(again.seconds, full.seconds);
+    for (f, b) in files.iter().zip(&before) {
+        assert_eq!(
+            &std::fs::read(dir.path().join(f)).unwrap(),
+            b,
+            "{f} changed"
+        );
+    }
+    assert!(screwsplat_train::run::is_finished(dir.path()));
+    let mut both = opts(dir.path(), true, None);
+    both.force = true;
+    let err = fit(&ds, &both, &mut |_| {}).err().unwrap().to_string();
+    assert!(err.contains("give one of them"), "{err}");
+}
+
+#[test]
+fn a_fit_that_ends_showing_nothing_is_an_error() {
+    // Blank images: the best any model can do is the white background.
+    let mut ds = tiny();
+    for c in &mut ds.configurations {
+        for f in &mut c.frames {
+            for p in f.image.pixels_mut() {
+                *p = image::Rgba([255, 255, 255, 255]);
+            }
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let err = fit(&ds, &opts(dir.path(), false, None), &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("no visible Gaussian") || err.contains("no better than a blank white"),
+        "{err}"
+    );
+    // The files are there to look at.
+    assert!(dir.path().join("model.ssm").is_file());
+}
