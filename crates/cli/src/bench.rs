@@ -441,6 +441,7 @@ fn bench_one(
             !resume,
             quiet || a.jobs > 1,
             None,
+            Vec::new(),
         )?;
         eprintln!(
             "{tag}: {} joint(s) in {:.0} s",

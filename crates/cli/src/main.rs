@@ -160,14 +160,32 @@ struct SynthArgs {
 }
 
 fn main() {
-    let cli = Cli::parse();
-    if let Err(e) = run(cli) {
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let given = matches
+        .subcommand_matches("fit")
+        .map(given_train_flags)
+        .unwrap_or_default();
+    if let Err(e) = run(cli, given) {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+/// The training settings given on the command line of `fit` (not left at
+/// their defaults), by their field names.
+fn given_train_flags(m: &clap::ArgMatches) -> Vec<String> {
+    let fields = serde_json::to_value(TrainConfig::default()).unwrap_or_default();
+    m.ids()
+        .map(|id| id.as_str())
+        .filter(|id| fields.get(id).is_some())
+        .filter(|id| m.value_source(id) == Some(clap::parser::ValueSource::CommandLine))
+        .map(String::from)
+        .collect()
+}
+
+fn run(cli: Cli, given: Vec<String>) -> Result<()> {
     if let Some(t) = cli.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(t)
@@ -213,6 +231,7 @@ fn run(cli: Cli) -> Result<()> {
                 a.force,
                 cli.quiet,
                 init,
+                given,
             )?;
             print_joints(&rep, &ds);
             Ok(())
@@ -346,7 +365,17 @@ fn demo(out: &Path, iterations: Option<u64>, quiet: bool) -> Result<()> {
         iterations,
         ..TrainConfig::default()
     };
-    let rep = fit_dataset(&ds, &dir, &run, config, false, true, quiet, None)?;
+    let rep = fit_dataset(
+        &ds,
+        &dir,
+        &run,
+        config,
+        false,
+        true,
+        quiet,
+        None,
+        Vec::new(),
+    )?;
     print_joints(&rep, &ds);
     println!(
         "Report: {}; training curves: {}",
@@ -366,6 +395,7 @@ fn fit_dataset(
     force: bool,
     quiet: bool,
     init: Option<screwsplat_model::PartGaussians>,
+    given: Vec<String>,
 ) -> Result<RunReport> {
     if resume && !force && screwsplat_train::run::is_finished(out) {
         println!(
@@ -393,6 +423,7 @@ fn fit_dataset(
         dataset_path: path.display().to_string(),
         stop_after: None,
         init,
+        given,
     };
     let rep = screwsplat_train::fit(ds, &opts, &mut |s| {
         pb.set_length(s.fit_total);
@@ -551,5 +582,29 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     let extra = rep.joints.len().saturating_sub(truth.len());
     if extra > 0 {
         println!("  {extra} extra joint(s) recovered");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn given_training_flags_are_those_on_the_command_line() {
+        let m = Cli::command().get_matches_from([
+            "screwsplat",
+            "fit",
+            "data",
+            "--out",
+            "run",
+            "--resume",
+            "--beta",
+            "0.5",
+            "--min-confidence=0.05",
+        ]);
+        let mut given = given_train_flags(m.subcommand_matches("fit").unwrap());
+        given.sort();
+        assert_eq!(given, ["beta", "min_confidence"]);
     }
 }

@@ -35,6 +35,63 @@ pub struct FitOptions {
     /// point cloud or a previous model); ignored on resume. Their part
     /// count must be the model's (screws + 1).
     pub init: Option<screwsplat_model::PartGaussians>,
+    /// Fields of `config` the user set explicitly (their serde names, as
+    /// `beta` for `--beta`). A resume refuses any of them that differs from
+    /// the run's own configuration, rather than silently ignoring it.
+    pub given: Vec<String>,
+}
+
+/// One fingerprint per configuration of `ds`: a CRC-32 of its name, frame
+/// names, cameras and image pixels, so a resume can tell that the images
+/// are the ones the run started on.
+pub fn dataset_fingerprint(ds: &Dataset) -> Vec<String> {
+    ds.configurations
+        .iter()
+        .map(|c| {
+            let mut h = crc32fast::Hasher::new();
+            h.update(c.name.as_bytes());
+            for f in &c.frames {
+                h.update(f.name.as_bytes());
+                let k = &f.camera.intrinsics;
+                for v in [k.fx, k.fy, k.cx, k.cy] {
+                    h.update(&v.to_le_bytes());
+                }
+                h.update(&k.width.to_le_bytes());
+                h.update(&k.height.to_le_bytes());
+                for row in f.camera.world_to_camera.to_rows() {
+                    for v in row {
+                        h.update(&v.to_le_bytes());
+                    }
+                }
+                h.update(f.image.as_raw());
+            }
+            format!("{:08x}", h.finalize())
+        })
+        .collect()
+}
+
+/// Refuses a resume whose explicitly given settings differ from the run's.
+fn check_given(
+    saved: &TrainConfig,
+    given: &TrainConfig,
+    names: &[String],
+) -> Result<(), TrainError> {
+    let (a, b) = (
+        serde_json::to_value(saved).map_err(|e| TrainError::Io(e.to_string()))?,
+        serde_json::to_value(given).map_err(|e| TrainError::Io(e.to_string()))?,
+    );
+    for name in names {
+        if a.get(name) != b.get(name) {
+            return Err(TrainError::Io(format!(
+                "--{} {} differs from the run's {} (config.json): a resumed run keeps its \
+                 configuration; start again with --force to change it",
+                name.replace('_', "-"),
+                b.get(name).unwrap_or(&serde_json::Value::Null),
+                a.get(name).unwrap_or(&serde_json::Value::Null)
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
@@ -96,6 +153,7 @@ fn save_checkpoint(
         .expect("a name of our own")
         .to_string();
     let extra = serde_json::json!({
+        "dataset": dataset_fingerprint(t.dataset),
         "optimizer": opt_name,
         "step": t.step,
         "seconds": seconds,
@@ -173,6 +231,28 @@ fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMe
                 p.checkpoint.display()
             ),
         ));
+    }
+    // Checkpoints of older versions hold no fingerprint.
+    if let Some(saved) = extra.get("dataset").and_then(|v| v.as_array()) {
+        let now = dataset_fingerprint(t.dataset);
+        let saved: Vec<&str> = saved.iter().filter_map(|v| v.as_str()).collect();
+        if let Some(k) = (0..now.len().max(saved.len()))
+            .find(|&k| now.get(k).map(String::as_str) != saved.get(k).copied())
+        {
+            let which = t
+                .dataset
+                .configurations
+                .get(k)
+                .map_or(format!("configuration {k}"), |c| {
+                    format!("configuration {k} ({})", c.name)
+                });
+            return Err(TrainError::Dataset(format!(
+                "{} was made from other images: {which} differs (its frames, cameras or \
+                 pixels); resume with the dataset the run started on, or start again with \
+                 --force",
+                p.checkpoint.display()
+            )));
+        }
     }
     if model.n_configs() != t.dataset.configurations.len() {
         return Err(TrainError::Dataset(format!(
@@ -452,6 +532,7 @@ pub fn fit(
     if opts.resume {
         let text = std::fs::read_to_string(&p.config).map_err(|e| io_err(&p.config, e))?;
         config = serde_json::from_str(&text).map_err(|e| io_err(&p.config, e))?;
+        check_given(&config, &opts.config, &opts.given)?;
         if let Some(rep) = finished(&p)? {
             return Ok(rep);
         }

@@ -52,6 +52,7 @@ fn opts(dir: &std::path::Path, resume: bool, stop_after: Option<u64>) -> FitOpti
         dataset_path: "memory".into(),
         stop_after,
         init: None,
+        given: Vec::new(),
     }
 }
 

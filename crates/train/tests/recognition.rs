@@ -34,6 +34,7 @@ fn recognises(object: &str, kind: JointKind) {
         dataset_path: object.into(),
         stop_after: None,
         init: None,
+        given: Vec::new(),
     };
     let rep = fit(&ds, &opts, &mut |_| {}).unwrap();
     let gt = &ds.ground_truth.as_ref().unwrap().joints;

@@ -49,6 +49,7 @@ fn opts(dir: &Path, resume: bool, stop_after: Option<u64>) -> FitOptions {
         dataset_path: "memory".into(),
         stop_after,
         init: None,
+        given: Vec::new(),
     }
 }
 
@@ -213,4 +214,36 @@ fn a_fit_that_ends_showing_nothing_is_an_error() {
     );
     // The files are there to look at.
     assert!(dir.path().join("model.ssm").is_file());
+}
+
+#[test]
+fn a_resume_with_other_images_or_other_settings_is_refused() {
+    let ds = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    fit(&ds, &opts(dir.path(), false, Some(20)), &mut |_| {}).unwrap();
+    let mut other = ds.clone();
+    other.configurations[1].frames[2]
+        .image
+        .put_pixel(5, 5, image::Rgba([1, 2, 3, 255]));
+    let err = fit(&other, &opts(dir.path(), true, None), &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("made from other images") && err.contains("configuration 1"),
+        "{err}"
+    );
+    // A setting given again with another value is refused; one left out
+    // keeps the run's own.
+    let mut o = opts(dir.path(), true, Some(40));
+    o.config.beta = 0.5;
+    o.given = vec!["beta".into()];
+    let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
+    assert!(
+        err.contains("--beta 0.5 differs from the run's 0.002"),
+        "{err}"
+    );
+    o.given.clear();
+    let rep = fit(&ds, &o, &mut |_| {}).unwrap();
+    assert_eq!(rep.iterations, 40);
 }
