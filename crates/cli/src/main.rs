@@ -322,9 +322,11 @@ fn synth(a: &SynthArgs, quiet: bool) -> Result<PathBuf> {
         4,
     );
     let sheet_path = a.out.join("contact_sheet.png");
+    let mut png = Vec::new();
     sheet
-        .save(&sheet_path)
-        .with_context(|| format!("cannot write {}", sheet_path.display()))?;
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .context("cannot encode the contact sheet")?;
+    run_files::write_file(&sheet_path, &png)?;
     if !quiet {
         eprintln!("wrote {} and {}", a.out.display(), sheet_path.display());
     }

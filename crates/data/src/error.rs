@@ -67,6 +67,13 @@ impl DataError {
 }
 
 /// Reads a whole file, turning "not found" into a clear message.
+/// Writes `bytes` to `path` atomically and durably
+/// ([`screwsplat_files::write_atomic`]): a dataset being written is never
+/// left with half a file.
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+    screwsplat_files::write_atomic(path, bytes).map_err(|e| DataError::io(e.path, e.source))
+}
+
 pub(crate) fn read_file(path: &Path, what: &str) -> Result<Vec<u8>, DataError> {
     std::fs::read(path).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {

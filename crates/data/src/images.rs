@@ -109,11 +109,10 @@ where
     [P::Subpixel]: image::EncodableLayout,
     C: std::ops::Deref<Target = [P::Subpixel]>,
 {
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|e| match e {
-            image::ImageError::IoError(e) => DataError::io(path, e),
-            e => DataError::invalid(path, format!("cannot encode PNG: {e}")),
-        })
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| DataError::invalid(path, format!("cannot encode PNG: {e}")))?;
+    crate::error::write_file(path, &png)
 }
 
 /// Encodes depth (scene units) as 16-bit PNG at `1 / DEPTH_PNG_SCALE` per

@@ -448,5 +448,5 @@ pub fn write_transforms(config: &Configuration, dir: &Path) -> Result<(), DataEr
 pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), DataError> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| DataError::invalid(path, format!("cannot encode JSON: {e}")))?;
-    std::fs::write(path, text + "\n").map_err(|e| DataError::io(path, e))
+    crate::error::write_file(path, (text + "\n").as_bytes())
 }

@@ -187,7 +187,7 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
 /// Writes `array` as a version 1.0 `.npy` file.
 pub fn write_npy(path: &Path, array: &NpyArray, ty: NpyWriteType) -> Result<(), DataError> {
     let bytes = encode_npy(array, ty).map_err(|m| DataError::invalid(path, m))?;
-    std::fs::write(path, bytes).map_err(|e| DataError::io(path, e))
+    crate::error::write_file(path, &bytes)
 }
 
 /// Encodes `array` as the bytes of a version 1.0 `.npy` file.

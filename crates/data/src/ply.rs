@@ -13,7 +13,7 @@ use std::path::Path;
 
 /// Writes `points` as a binary little-endian PLY file.
 pub fn write_ply(path: &Path, points: &[DVec3]) -> Result<(), DataError> {
-    std::fs::write(path, encode_ply(points)).map_err(|e| DataError::io(path, e))
+    crate::error::write_file(path, &encode_ply(points))
 }
 
 /// Encodes `points` as a binary little-endian PLY file with `float` x/y/z.
