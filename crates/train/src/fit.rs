@@ -50,6 +50,13 @@ pub enum TrainError {
     Io(String),
 }
 
+impl TrainError {
+    /// A file problem, said with the file's path.
+    pub(crate) fn io(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        Self::Io(format!("{}: {e}", path.display()))
+    }
+}
+
 fn checkpoint_note(step: u64) -> String {
     if step == 0 {
         "no checkpoint was written yet".into()

@@ -1,17 +1,16 @@
 //! A whole fit as a command runs it: run folder, resume, checkpoints, logs,
 //! curves, the final model and `report.json`.
 
-use crate::adam::ModelOptimizer;
+use crate::checkpoint::{CheckpointMeta, load_checkpoint, remove_optimizer_files, save_checkpoint};
+pub use crate::checkpoint::{StartChoice, dataset_fingerprint};
 use crate::config::TrainConfig;
-use crate::densify::DensifyStats;
-use crate::fit::{StepInfo, TrainError, Trainer, phase, start_seed};
+use crate::fit::{StepInfo, TrainError, Trainer, phase};
 use crate::log::{TrainLog, plot_curves, read_log};
 use crate::report::peak_memory_mib;
 use screwsplat_data::Dataset;
-use screwsplat_model::{load_model, save_model};
+use screwsplat_model::save_model;
 use screwsplat_render::{CpuBackend, RasterBackend};
 use screwsplat_run::{REPORT_FORMAT, RunPaths, RunReport, joints};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -41,35 +40,6 @@ pub struct FitOptions {
     pub given: Vec<String>,
 }
 
-/// One fingerprint per configuration of `ds`: a CRC-32 of its name, frame
-/// names, cameras and image pixels, so a resume can tell that the images
-/// are the ones the run started on.
-pub fn dataset_fingerprint(ds: &Dataset) -> Vec<String> {
-    ds.configurations
-        .iter()
-        .map(|c| {
-            let mut h = crc32fast::Hasher::new();
-            h.update(c.name.as_bytes());
-            for f in &c.frames {
-                h.update(f.name.as_bytes());
-                let k = &f.camera.intrinsics;
-                for v in [k.fx, k.fy, k.cx, k.cy] {
-                    h.update(&v.to_le_bytes());
-                }
-                h.update(&k.width.to_le_bytes());
-                h.update(&k.height.to_le_bytes());
-                for row in f.camera.world_to_camera.to_rows() {
-                    for v in row {
-                        h.update(&v.to_le_bytes());
-                    }
-                }
-                h.update(f.image.as_raw());
-            }
-            format!("{:08x}", h.finalize())
-        })
-        .collect()
-}
-
 /// Refuses a resume whose explicitly given settings differ from the run's.
 fn check_given(
     saved: &TrainConfig,
@@ -94,217 +64,10 @@ fn check_given(
     Ok(())
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> TrainError {
-    TrainError::Io(format!("{}: {e}", path.display()))
-}
-
 /// Writes `bytes` to `path` atomically and durably
 /// ([`screwsplat_files::write_atomic`]).
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     screwsplat_files::write_atomic(path, bytes).map_err(|e| TrainError::Io(e.to_string()))
-}
-
-/// The independent starts of a fit and the one that went on.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StartChoice {
-    /// Step at which they were compared.
-    pub select_at: u64,
-    /// Each start's seed.
-    pub seeds: Vec<u64>,
-    /// Each start's mean training objective (image loss and parsimony)
-    /// over the steps of [`crate::Schedule::select_window`].
-    pub losses: Vec<f64>,
-    /// The start with the lowest loss (the first of equals), which the fit
-    /// continued.
-    pub chosen: u64,
-}
-
-/// What a checkpoint records beside the trainer's own state.
-#[derive(Debug, Clone, Default)]
-struct CheckpointMeta {
-    /// Which start the trainer is.
-    start: u64,
-    /// The comparison of the starts, once made.
-    starts: Option<StartChoice>,
-    /// A start's loss for the comparison, once it reached the comparison
-    /// step.
-    select_loss: Option<f64>,
-    /// The training objective summed over the steps of the comparison
-    /// window done so far, and their number.
-    window: (f64, u64),
-}
-
-fn save_checkpoint(
-    t: &Trainer<'_>,
-    dir: &Path,
-    seconds: f64,
-    meta: &CheckpointMeta,
-) -> Result<(), TrainError> {
-    let p = RunPaths::new(dir);
-    // The optimiser state gets a file of its own step, so the last
-    // checkpoint's pair stays whole until the new model names the new
-    // state: a kill at any instant leaves one consistent pair.
-    let opt_path = p.optimizer_at(t.step);
-    crate::optimizer_state::save_state(&opt_path, &t.optimizer, &t.stats)
-        .map_err(|e| io_err(&opt_path, e))?;
-    let opt_name = opt_path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .expect("a name of our own")
-        .to_string();
-    let extra = serde_json::json!({
-        "dataset": dataset_fingerprint(t.dataset),
-        "optimizer": opt_name,
-        "step": t.step,
-        "seconds": seconds,
-        "folds": t.folds,
-        "splits": t.splits,
-        "retyped": t.retyped,
-        "pruned_invisible": t.pruned_invisible,
-        "start": meta.start,
-        "starts": meta.starts,
-        "select_loss": meta.select_loss,
-        "select_window": [meta.window.0, meta.window.1],
-    });
-    // The model is written last: a checkpoint counts once its model exists
-    // and names the optimiser file saved with it.
-    save_model(&p.checkpoint, &t.model, &extra).map_err(|e| io_err(&p.checkpoint, e))?;
-    remove_optimizer_files(dir, Some(&opt_name))
-}
-
-/// Removes the optimiser states in `dir` other than `keep`: those of older
-/// checkpoints, which no model names any more.
-fn remove_optimizer_files(dir: &Path, keep: Option<&str>) -> Result<(), TrainError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| io_err(dir, e))?;
-    for e in entries {
-        let e = e.map_err(|e| io_err(dir, e))?;
-        let name = e.file_name();
-        let Some(name) = name.to_str() else { continue };
-        if RunPaths::is_optimizer_name(name) && Some(name) != keep {
-            std::fs::remove_file(e.path()).map_err(|err| io_err(&e.path(), err))?;
-        }
-    }
-    Ok(())
-}
-
-/// Loads the checkpoint in `dir` into `t`; returns the seconds spent so far
-/// and what else it records.
-fn load_checkpoint(t: &mut Trainer<'_>, dir: &Path) -> Result<(f64, CheckpointMeta), TrainError> {
-    let p = RunPaths::new(dir);
-    let (model, extra) = load_model(&p.checkpoint).map_err(|e| io_err(&p.checkpoint, e))?;
-    let opt_path = match extra.get("optimizer") {
-        // Checkpoints of older versions kept one optimiser file.
-        None => p.optimizer.clone(),
-        Some(v) => match v.as_str() {
-            Some(name) if RunPaths::is_optimizer_name(name) => p.optimizer.with_file_name(name),
-            _ => {
-                return Err(io_err(
-                    &p.checkpoint,
-                    format!("it names no optimiser file of this folder ({v})"),
-                ));
-            }
-        },
-    };
-    let (opt, stats): (ModelOptimizer, DensifyStats) =
-        crate::optimizer_state::load_state(&opt_path).map_err(|e| io_err(&opt_path, e))?;
-    // Refused rather than resumed: a state of another step would train on
-    // silently (or fail far from here) with moments of other Gaussians.
-    let mismatch = opt
-        .check_shapes(&model)
-        .err()
-        .map(|e| e.to_string())
-        .or_else(|| {
-            (stats.len() != model.gaussians.len()).then(|| {
-                format!(
-                    "its densification statistics cover {} Gaussians, the model has {}",
-                    stats.len(),
-                    model.gaussians.len()
-                )
-            })
-        });
-    if let Some(why) = mismatch {
-        return Err(io_err(
-            &opt_path,
-            format!(
-                "does not belong to {} ({why}): the two were written at different steps; \
-                 start the fit again with --force",
-                p.checkpoint.display()
-            ),
-        ));
-    }
-    // Checkpoints of older versions hold no fingerprint.
-    if let Some(saved) = extra.get("dataset").and_then(|v| v.as_array()) {
-        let now = dataset_fingerprint(t.dataset);
-        let saved: Vec<&str> = saved.iter().filter_map(|v| v.as_str()).collect();
-        if let Some(k) = (0..now.len().max(saved.len()))
-            .find(|&k| now.get(k).map(String::as_str) != saved.get(k).copied())
-        {
-            let which = t
-                .dataset
-                .configurations
-                .get(k)
-                .map_or(format!("configuration {k}"), |c| {
-                    format!("configuration {k} ({})", c.name)
-                });
-            return Err(TrainError::Dataset(format!(
-                "{} was made from other images: {which} differs (its frames, cameras or \
-                 pixels); resume with the dataset the run started on, or start again with \
-                 --force",
-                p.checkpoint.display()
-            )));
-        }
-    }
-    if model.n_configs() != t.dataset.configurations.len() {
-        return Err(TrainError::Dataset(format!(
-            "the checkpoint {} has {} configurations but the dataset has {}",
-            p.checkpoint.display(),
-            model.n_configs(),
-            t.dataset.configurations.len()
-        )));
-    }
-    // A damaged record of the starts is refused rather than dropped: the
-    // report would lose which start the fit continued.
-    let starts = serde_json::from_value(extra["starts"].clone())
-        .map_err(|e| io_err(&p.checkpoint, format!("its record of the starts: {e}")))?;
-    // Likewise a damaged window sum: read as zero, it would win the
-    // comparison. A checkpoint without one (an older version's) holds none
-    // of the window's steps, which the comparison refuses.
-    let window = match extra.get("select_window") {
-        None | Some(serde_json::Value::Null) => (0.0, 0),
-        Some(v) => serde_json::from_value(v.clone()).map_err(|e| {
-            io_err(
-                &p.checkpoint,
-                format!("its training loss over the comparison window: {e}"),
-            )
-        })?,
-    };
-    let meta = CheckpointMeta {
-        start: extra["start"].as_u64().unwrap_or(0),
-        starts,
-        select_loss: extra["select_loss"].as_f64(),
-        window,
-    };
-    if meta.start >= t.config.starts.max(1) {
-        return Err(io_err(
-            &p.checkpoint,
-            format!(
-                "the checkpoint is start {} of a fit with {} start(s)",
-                meta.start, t.config.starts
-            ),
-        ));
-    }
-    t.model = model;
-    // Checkpoints of format version 3 and older do not store the cut.
-    t.model.min_confidence = t.config.min_confidence;
-    t.optimizer = opt;
-    t.stats = stats;
-    t.seed = start_seed(t.config.seed, meta.start);
-    t.step = extra["step"].as_u64().unwrap_or(0);
-    t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
-    t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
-    t.retyped = serde_json::from_value(extra["retyped"].clone()).unwrap_or_default();
-    t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
-    Ok((extra["seconds"].as_f64().unwrap_or(0.0), meta))
 }
 
 type PhaseTime = BTreeMap<String, (f64, u64)>;
@@ -365,7 +128,7 @@ fn train_to(
             let sps = window_steps as f32 / window_start.elapsed().as_secs_f32().max(1e-6);
             let mut rec = t.take_record(&started, sps);
             rec.seconds += seconds_before;
-            log.append(&rec).map_err(|e| io_err(&p.log, e))?;
+            log.append(&rec).map_err(|e| TrainError::io(&p.log, e))?;
             window_start = Instant::now();
             window_steps = 0;
         }
@@ -417,7 +180,7 @@ fn run_starts<'a>(
     let end = s.select_at.min(opts.stop_after.unwrap_or(u64::MAX));
     for i in 0..n {
         let dir = RunPaths::new(&opts.run_dir).start(i);
-        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        std::fs::create_dir_all(&dir).map_err(|e| TrainError::io(&dir, e))?;
         let p = RunPaths::new(&dir);
         let mut t = Trainer::for_start(dataset, config.clone(), i)?;
         let mut seconds = 0.0;
@@ -428,24 +191,24 @@ fn run_starts<'a>(
         if p.checkpoint.exists() {
             (seconds, meta) = load_checkpoint(&mut t, &dir)?;
             if meta.start != i {
-                return Err(io_err(
+                return Err(TrainError::io(
                     &p.checkpoint,
                     format!("the checkpoint is start {}, not {i}", meta.start),
                 ));
             }
-            TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
+            TrainLog::truncate_after(&p.log, t.step).map_err(|e| TrainError::io(&p.log, e))?;
         } else {
             if let (Some(g), false) = (&opts.init, opts.resume) {
                 t.replace_gaussians(g.clone())?;
             }
             if p.log.exists() {
-                std::fs::remove_file(&p.log).map_err(|e| io_err(&p.log, e))?;
+                std::fs::remove_file(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
             }
         }
         let loss = match meta.select_loss {
             Some(l) => l,
             None => {
-                let mut log = TrainLog::open(&p.log).map_err(|e| io_err(&p.log, e))?;
+                let mut log = TrainLog::open(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
                 let mut progress = FitProgress {
                     report: report_progress,
                     offset: i * s.select_at,
@@ -469,7 +232,7 @@ fn run_starts<'a>(
                 }
                 let expected = window.clone().count() as u64;
                 if meta.window.1 != expected {
-                    return Err(io_err(
+                    return Err(TrainError::io(
                         &p.checkpoint,
                         format!(
                             "start {i} holds the training loss of {} of the steps {}..={} \
@@ -525,13 +288,13 @@ pub fn fit(
             "--resume continues a run and --force starts it over: give one of them".into(),
         ));
     }
-    std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     // Held until the fit returns: a second fit into the folder is refused.
     let _lock = lock_run(&p)?;
     let mut config = opts.config.clone();
     if opts.resume {
-        let text = std::fs::read_to_string(&p.config).map_err(|e| io_err(&p.config, e))?;
-        config = serde_json::from_str(&text).map_err(|e| io_err(&p.config, e))?;
+        let text = std::fs::read_to_string(&p.config).map_err(|e| TrainError::io(&p.config, e))?;
+        config = serde_json::from_str(&text).map_err(|e| TrainError::io(&p.config, e))?;
         check_given(&config, &opts.config, &opts.given)?;
         if let Some(rep) = finished(&p)? {
             return Ok(rep);
@@ -559,7 +322,7 @@ pub fn fit(
         // The ablation's single screw is fixed: there is nothing to discover.
         config.starts = 1;
     }
-    config.check().map_err(|e| io_err(&p.config, e))?;
+    config.check().map_err(|e| TrainError::io(&p.config, e))?;
     let n_starts = config.starts;
     let schedule = config.resolved();
     let fit_total = config.fit_steps();
@@ -571,15 +334,15 @@ pub fn fit(
     if opts.resume && p.checkpoint.exists() {
         (seconds_before, meta) = load_checkpoint(&mut t, dir)?;
         resumed_at = Some(t.step);
-        TrainLog::truncate_after(&p.log, t.step).map_err(|e| io_err(&p.log, e))?;
+        TrainLog::truncate_after(&p.log, t.step).map_err(|e| TrainError::io(&p.log, e))?;
     } else {
-        let json = serde_json::to_vec_pretty(&config).map_err(|e| io_err(&p.config, e))?;
+        let json = serde_json::to_vec_pretty(&config).map_err(|e| TrainError::io(&p.config, e))?;
         write_atomic(&p.config, &json)?;
         if p.log.exists() {
-            std::fs::remove_file(&p.log).map_err(|e| io_err(&p.log, e))?;
+            std::fs::remove_file(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
         }
         if !opts.resume && starts_dir.exists() {
-            std::fs::remove_dir_all(&starts_dir).map_err(|e| io_err(&starts_dir, e))?;
+            std::fs::remove_dir_all(&starts_dir).map_err(|e| TrainError::io(&starts_dir, e))?;
         }
         if n_starts > 1 {
             match run_starts(dataset, &config, opts, &mut phase_time, progress)? {
@@ -591,7 +354,7 @@ pub fn fit(
                 } => {
                     t = *trainer;
                     let won = RunPaths::new(&p.start(choice.chosen));
-                    let bytes = std::fs::read(&won.log).map_err(|e| io_err(&won.log, e))?;
+                    let bytes = std::fs::read(&won.log).map_err(|e| TrainError::io(&won.log, e))?;
                     write_atomic(&p.log, &bytes)?;
                     meta = CheckpointMeta {
                         start: choice.chosen,
@@ -607,7 +370,7 @@ pub fn fit(
                         let sp = RunPaths::new(&p.start(i));
                         if sp.checkpoint.exists() {
                             std::fs::remove_file(&sp.checkpoint)
-                                .map_err(|e| io_err(&sp.checkpoint, e))?;
+                                .map_err(|e| TrainError::io(&sp.checkpoint, e))?;
                         }
                         remove_optimizer_files(&p.start(i), None)?;
                     }
@@ -617,7 +380,7 @@ pub fn fit(
             init_gaussians(&mut t, opts)?;
         }
     }
-    let mut log = TrainLog::open(&p.log).map_err(|e| io_err(&p.log, e))?;
+    let mut log = TrainLog::open(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
     let total = t.schedule.iterations;
     let end = opts.stop_after.map_or(total, |s| s.min(total));
     let mut fp = FitProgress {
@@ -654,7 +417,7 @@ pub fn fit(
         "configurations": dataset.configurations.iter().map(|c| c.name.clone()).collect::<Vec<_>>(),
         "step": t.step,
     });
-    save_model(&p.model, &t.model, &extra).map_err(|e| io_err(&p.model, e))?;
+    save_model(&p.model, &t.model, &extra).map_err(|e| TrainError::io(&p.model, e))?;
     let (train_psnr, blank_psnr) = training_psnr(&t)?;
     let rep = report(
         &t,
@@ -665,13 +428,13 @@ pub fn fit(
         train_psnr,
         choice,
     );
-    let json = serde_json::to_vec_pretty(&rep).map_err(|e| io_err(&p.report, e))?;
+    let json = serde_json::to_vec_pretty(&rep).map_err(|e| TrainError::io(&p.report, e))?;
     write_atomic(&p.report, &json)?;
     if let Ok(records) = read_log(&p.log) {
         let img = plot_curves(&records);
         let mut png = Vec::new();
         img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|e| io_err(&p.curves, e))?;
+            .map_err(|e| TrainError::io(&p.curves, e))?;
         write_atomic(&p.curves, &png)?;
     }
     check_not_empty(&t.model, train_psnr, blank_psnr)?;
@@ -737,7 +500,7 @@ fn lock_run(p: &RunPaths) -> Result<std::fs::File, TrainError> {
         .create(true)
         .truncate(false)
         .open(&p.lock)
-        .map_err(|e| io_err(&p.lock, e))?;
+        .map_err(|e| TrainError::io(&p.lock, e))?;
     match f.try_lock() {
         Ok(()) => {}
         Err(std::fs::TryLockError::WouldBlock) => {
@@ -756,11 +519,11 @@ fn lock_run(p: &RunPaths) -> Result<std::fs::File, TrainError> {
                 p.lock.display()
             )));
         }
-        Err(std::fs::TryLockError::Error(e)) => return Err(io_err(&p.lock, e)),
+        Err(std::fs::TryLockError::Error(e)) => return Err(TrainError::io(&p.lock, e)),
     }
-    f.set_len(0).map_err(|e| io_err(&p.lock, e))?;
-    f.rewind().map_err(|e| io_err(&p.lock, e))?;
-    writeln!(f, "{}", std::process::id()).map_err(|e| io_err(&p.lock, e))?;
+    f.set_len(0).map_err(|e| TrainError::io(&p.lock, e))?;
+    f.rewind().map_err(|e| TrainError::io(&p.lock, e))?;
+    writeln!(f, "{}", std::process::id()).map_err(|e| TrainError::io(&p.lock, e))?;
     Ok(f)
 }
 
