@@ -15,6 +15,9 @@ use screwsplat_train::step::Posed;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// Views `estimate` uses when not told.
+const DEFAULT_VIEWS: usize = 12;
+
 /// Arguments of `estimate`.
 #[derive(clap::Args)]
 pub struct EstimateArgs {
@@ -27,9 +30,10 @@ pub struct EstimateArgs {
     /// Which configuration of `--images` to use when it holds several.
     #[arg(long, default_value_t = 0)]
     pub config: usize,
-    /// Views used (evenly chosen among the configuration's).
-    #[arg(long, default_value_t = 12, value_parser = crate::args::count(1, 100_000))]
-    pub views: usize,
+    /// Views used, evenly chosen among the configuration's (default: 12,
+    /// or all of them where there are fewer).
+    #[arg(long, value_parser = crate::args::count(1, 100_000))]
+    pub views: Option<usize>,
     /// Objective evaluations of the Bayesian optimisation.
     #[arg(long, default_value_t = 50, value_parser = crate::args::count(1, 100_000))]
     pub calls: usize,
@@ -97,6 +101,9 @@ impl Objective<'_> {
 
 /// Runs `estimate`.
 pub fn estimate(a: &EstimateArgs) -> Result<()> {
+    if let Some(out) = &a.out {
+        crate::run_files::check_out(out)?;
+    }
     if a.initial > a.calls {
         bail!(
             "--initial {} is more than --calls {}: the random start is part of the calls",
@@ -126,14 +133,14 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
         bail!("the model has no recovered joint: nothing to estimate");
     }
     let n = conf.frames.len();
-    if a.views > n {
-        bail!(
-            "--views {} is more than the {n} images of configuration {}",
-            a.views,
+    let take = match a.views {
+        None => n.min(DEFAULT_VIEWS),
+        Some(v) if v > n => bail!(
+            "--views {v} is more than the {n} images of configuration {}",
             conf.name
-        );
-    }
-    let take = a.views;
+        ),
+        Some(v) => v,
+    };
     let mut views = Views {
         cams: Vec::new(),
         targets: Vec::new(),

@@ -80,6 +80,7 @@ pub fn eval(a: &EvalArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| RunPaths::new(&a.run).metrics);
+    crate::run_files::check_out(&out)?;
     let opts = metrics_options(a.no_geometry, a.no_appearance, a.mesh_width, a.mesh_height);
     let m = eval_run(&a.run, &a.gt, &out, &opts)?;
     let name = a

@@ -129,6 +129,7 @@ pub fn choose(
 
 /// Runs `goal`.
 pub fn goal(a: &GoalArgs) -> Result<()> {
+    crate::run_files::check_out(&a.out)?;
     if a.initial > a.calls {
         bail!(
             "--initial {} is more than --calls {}: the random start is part of the calls",

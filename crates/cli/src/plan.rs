@@ -63,6 +63,7 @@ pub fn parse_base_pose(s: &str) -> Result<Rigid> {
 
 /// Runs `plan`.
 pub fn plan(a: &PlanArgs) -> Result<()> {
+    crate::run_files::check_out(&a.out)?;
     let (model, report) = load_run(&a.run)?;
     let Some(joint) = report.joints.get(a.joint) else {
         bail!(

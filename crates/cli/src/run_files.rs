@@ -15,6 +15,11 @@ pub fn load_model_at(run: &Path) -> Result<Model> {
         .0)
 }
 
+/// Checks before any work that `--out` can be written.
+pub fn check_out(path: &Path) -> Result<()> {
+    screwsplat_files::check_writable(path).with_context(|| format!("--out {}", path.display()))
+}
+
 /// Writes `bytes` to `path` atomically, creating its folder first.
 pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

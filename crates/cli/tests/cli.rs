@@ -156,6 +156,25 @@ fn errors_are_clear() {
         !ok && err.contains("--initial 6 is more than --calls 5"),
         "{err}"
     );
+    // An --out that cannot be written is refused before any work (here,
+    // before the run is even read).
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, b"x").unwrap();
+    let out = file.join("result.json");
+    for cmd in ["estimate", "eval", "plan"] {
+        let mut args = vec![cmd, "/no/such/run", "--out", out.to_str().unwrap()];
+        args.extend(match cmd {
+            "estimate" => &["--images", "/no/such/images"][..],
+            "eval" => &["--gt", "/no/such/dataset"],
+            _ => &["--joint", "0", "--from", "0", "--to", "1"],
+        });
+        let (ok, _, err) = screwsplat(&args);
+        assert!(
+            !ok && err.contains("--out") && err.contains("cannot create the folder of"),
+            "{cmd}: {err}"
+        );
+    }
     // Every number flag of a fit is checked when parsed, before any work.
     for (flag, bad) in [
         ("--refit-steps", "100001"),

@@ -23,6 +23,56 @@ pub struct WriteError {
     pub source: std::io::Error,
 }
 
+/// Start of the name of every temporary file this crate makes, so that
+/// those a killed process left behind can be told apart and removed.
+pub const TEMP_PREFIX: &str = ".screwsplat-tmp-";
+
+/// Removes the temporary files a killed writer left in `dir`; returns how
+/// many. Call it only where no other process writes into `dir` (a locked
+/// run folder): a live writer's temporary file would go too.
+pub fn remove_stale_temporaries(dir: &Path) -> std::io::Result<usize> {
+    let mut n = 0;
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        let is_temp = e
+            .file_name()
+            .to_str()
+            .is_some_and(|name| name.starts_with(TEMP_PREFIX));
+        if is_temp && e.file_type()?.is_file() {
+            std::fs::remove_file(e.path())?;
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
+/// Checks, before any work, that a file can be written at `path` later:
+/// that it is not a folder and that its folder exists (it is created when
+/// missing) and takes new files.
+pub fn check_writable(path: &Path) -> Result<(), WriteError> {
+    let err = |action, source| WriteError {
+        path: path.to_path_buf(),
+        action,
+        source,
+    };
+    if path.is_dir() {
+        return Err(err(
+            "cannot write",
+            std::io::Error::new(std::io::ErrorKind::IsADirectory, "it is a folder"),
+        ));
+    }
+    let dir = folder_of(path);
+    std::fs::create_dir_all(dir).map_err(|e| err("cannot create the folder of", e))?;
+    temp_in(dir).map_err(|e| err("cannot create a file beside", e))?;
+    Ok(())
+}
+
+fn temp_in(dir: &Path) -> std::io::Result<tempfile::NamedTempFile> {
+    tempfile::Builder::new()
+        .prefix(TEMP_PREFIX)
+        .tempfile_in(dir)
+}
+
 /// Writes `bytes` to `path` atomically and durably.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     write_atomic_with(path, |w| w.write_all(bytes))
@@ -48,8 +98,7 @@ pub fn write_atomic_with(
     // The rename is atomic only within one file system, hence the target's
     // own folder.
     let dir = folder_of(path);
-    let tmp =
-        tempfile::NamedTempFile::new_in(dir).map_err(|e| err("cannot create a file beside", e))?;
+    let tmp = temp_in(dir).map_err(|e| err("cannot create a file beside", e))?;
     {
         let mut w = BufWriter::new(tmp.as_file());
         fill(&mut w).map_err(|e| err("cannot write", e))?;
@@ -94,6 +143,30 @@ fn sync_folder(dir: &Path) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stale_temporaries_are_removed_and_unwritable_places_found() {
+        let dir = tempfile::tempdir().unwrap();
+        let stale = dir.path().join(format!("{TEMP_PREFIX}abc123"));
+        std::fs::write(&stale, b"half").unwrap();
+        std::fs::write(dir.path().join("keep.json"), b"{}").unwrap();
+        assert_eq!(remove_stale_temporaries(dir.path()).unwrap(), 1);
+        assert!(!stale.exists() && dir.path().join("keep.json").exists());
+        check_writable(&dir.path().join("new/sub/out.json")).unwrap();
+        assert!(dir.path().join("new/sub").is_dir());
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("new/sub"))
+                .unwrap()
+                .count(),
+            0
+        );
+        let e = check_writable(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("it is a folder"), "{e}");
+        let e = check_writable(&dir.path().join("keep.json/out.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cannot create the folder of"), "{e}");
+    }
 
     #[test]
     fn replaces_and_leaves_no_temporary_file() {

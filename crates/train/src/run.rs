@@ -291,6 +291,13 @@ pub fn fit(
     std::fs::create_dir_all(dir).map_err(|e| TrainError::io(dir, e))?;
     // Held until the fit returns: a second fit into the folder is refused.
     let _lock = lock_run(&p)?;
+    // With the folder locked, any temporary file in it is a killed
+    // writer's.
+    for d in [dir.as_path(), starts_dir.as_path()] {
+        if d.is_dir() {
+            screwsplat_files::remove_stale_temporaries(d).map_err(|e| TrainError::io(d, e))?;
+        }
+    }
     let mut config = opts.config.clone();
     if opts.resume {
         let text = std::fs::read_to_string(&p.config).map_err(|e| TrainError::io(&p.config, e))?;

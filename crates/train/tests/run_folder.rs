@@ -186,6 +186,13 @@ fn resuming_a_finished_run_changes_nothing() {
         );
     }
     assert!(screwsplat_train::run::is_finished(dir.path()));
+    // What a writer killed mid-file leaves is cleared by the next fit.
+    let stale = dir
+        .path()
+        .join(format!("{}k1ll3d", screwsplat_files::TEMP_PREFIX));
+    std::fs::write(&stale, b"half a file").unwrap();
+    fit(&ds, &opts(dir.path(), true, None), &mut |_| {}).unwrap();
+    assert!(!stale.exists());
     let mut both = opts(dir.path(), true, None);
     both.force = true;
     let err = fit(&ds, &both, &mut |_| {}).err().unwrap().to_string();
