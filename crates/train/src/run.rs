@@ -481,7 +481,7 @@ fn check_not_empty(
 
 /// The report of a finished run in `p`, which a resume leaves as it is.
 fn finished(p: &RunPaths) -> Result<Option<RunReport>, TrainError> {
-    if !(p.report.exists() && p.model.exists()) {
+    if !done(p) {
         return Ok(None);
     }
     screwsplat_run::read_report(&p.report)
@@ -491,7 +491,11 @@ fn finished(p: &RunPaths) -> Result<Option<RunReport>, TrainError> {
 
 /// Whether [`fit`] found the run finished, so a resume did nothing.
 pub fn is_finished(run_dir: &Path) -> bool {
-    let p = RunPaths::new(run_dir);
+    done(&RunPaths::new(run_dir))
+}
+
+/// A fit writes the report last, and only once it ran to its end.
+fn done(p: &RunPaths) -> bool {
     p.report.exists() && p.model.exists()
 }
 
@@ -546,11 +550,7 @@ fn init_gaussians(t: &mut Trainer<'_>, opts: &FitOptions) -> Result<(), TrainErr
 /// picture (the background alone) for comparison.
 fn training_psnr(t: &Trainer<'_>) -> Result<(f64, f64), TrainError> {
     let backend = CpuBackend;
-    let opts = screwsplat_model::ReplicateOptions {
-        active_gamma: t.config.min_confidence,
-        min_alpha: t.raster.alpha_min,
-        sh_degree: t.model.sh_degree,
-    };
+    let opts = t.replicate_options();
     let (mut sum, mut blank) = (0.0, 0.0);
     let mut n = 0usize;
     for (ci, c) in t.dataset.configurations.iter().enumerate() {

@@ -2,55 +2,15 @@
 //! writes of a checkpoint, a second fit into the same folder, a resume of
 //! a finished run and a fit that ends showing nothing.
 
-use screwsplat_data::Dataset;
-use screwsplat_synth::{ObjectSource, SynthOptions, load_object, synthesize};
-use screwsplat_train::{FitOptions, TrainConfig, fit};
+mod tiny;
+
+use screwsplat_train::fit;
 use std::path::Path;
+use tiny::opts;
 
-fn tiny() -> Dataset {
-    let opts = SynthOptions {
-        width: 32,
-        height: 24,
-        configs: 2,
-        views: Some(6),
-        samples: 64,
-        ..SynthOptions::default()
-    };
-    let src = ObjectSource::parse("drawer").unwrap();
-    let obj = load_object(&src, &opts).unwrap();
-    synthesize(&obj, &src, &opts, &|_, _| {}).unwrap().dataset
-}
-
-/// The schedule of `tests/fit.rs`: 60 steps crossing every phase, a
-/// checkpoint every 20.
-fn opts(dir: &Path, resume: bool, stop_after: Option<u64>) -> FitOptions {
-    FitOptions {
-        config: TrainConfig {
-            iterations: Some(60),
-            init_gaussians: 400,
-            init_extent: 0.25,
-            revolute_screws: 1,
-            prismatic_screws: 1,
-            starts: 1,
-            checkpoint_every: 20,
-            log_every: 10,
-            densify_from: 2000,
-            densify_every: 1000,
-            reinit_at: vec![10_000],
-            screw_prune_at: 20_000,
-            // No opacity reset: 60 steps cannot bring the Gaussians back
-            // from one, and the fit would end empty.
-            opacity_reset_every: 1_000_000,
-            ..TrainConfig::default()
-        },
-        run_dir: dir.to_path_buf(),
-        resume,
-        force: !resume,
-        dataset_path: "memory".into(),
-        stop_after,
-        init: None,
-        given: Vec::new(),
-    }
+/// The drawer in two configurations.
+fn tiny() -> screwsplat_data::Dataset {
+    tiny::tiny("drawer", 2)
 }
 
 fn optimizer_files(dir: &Path) -> Vec<String> {
