@@ -176,12 +176,13 @@ pub(crate) fn load_checkpoint(
         ));
     }
     // Checkpoints of older versions hold no fingerprint.
-    if let Some(saved) = extra.get("dataset").and_then(|v| v.as_array()) {
+    if let Some(v) = extra.get("dataset") {
+        // A damaged fingerprint is refused, not skipped: it would let any
+        // images through.
+        let saved: Vec<String> = serde_json::from_value(v.clone())
+            .map_err(|e| TrainError::io(&p.checkpoint, format!("its dataset fingerprint: {e}")))?;
         let now = dataset_fingerprint(t.dataset);
-        let saved: Vec<&str> = saved.iter().filter_map(|v| v.as_str()).collect();
-        if let Some(k) = (0..now.len().max(saved.len()))
-            .find(|&k| now.get(k).map(String::as_str) != saved.get(k).copied())
-        {
+        if let Some(k) = (0..now.len().max(saved.len())).find(|&k| now.get(k) != saved.get(k)) {
             let which = t
                 .dataset
                 .configurations

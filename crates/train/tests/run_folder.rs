@@ -200,6 +200,19 @@ fn a_resume_with_other_images_or_other_settings_is_refused() {
         err.contains("made from other images") && err.contains("configuration 1"),
         "{err}"
     );
+    // A damaged fingerprint is refused too, not skipped.
+    let ckpt = dir.path().join("checkpoint.ssm");
+    let (model, mut extra) = screwsplat_model::load_model(&ckpt).unwrap();
+    let good = extra["dataset"].clone();
+    extra["dataset"] = serde_json::json!("broken");
+    screwsplat_model::save_model(&ckpt, &model, &extra).unwrap();
+    let err = fit(&ds, &opts(dir.path(), true, None), &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("its dataset fingerprint"), "{err}");
+    extra["dataset"] = good;
+    screwsplat_model::save_model(&ckpt, &model, &extra).unwrap();
     // A setting given again with another value is refused; one left out
     // keeps the run's own.
     let mut o = opts(dir.path(), true, Some(40));
