@@ -168,8 +168,34 @@ fn main() {
         .map(given_train_flags)
         .unwrap_or_default();
     if let Err(e) = run(cli, given) {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", error_message(&e));
         std::process::exit(1);
+    }
+}
+
+/// The error and its causes joined by ": ", leaving out a cause whose text
+/// the message already holds (our errors quote the operating system's
+/// words, and `{:#}` would repeat them).
+fn error_message(e: &anyhow::Error) -> String {
+    let mut message = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if message.contains(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+    }
+    message
+}
+
+/// Prints the dataset's warnings to stderr, where they are seen even when
+/// the output is piped.
+fn warn_about(ds: &Dataset) {
+    for w in ds.warnings() {
+        eprintln!("warning: {w}");
     }
 }
 
@@ -198,10 +224,12 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
         Command::Info { dataset } => {
             let ds = read_dataset(&dataset)?;
             print!("{}", summary(&ds));
+            warn_about(&ds);
             Ok(())
         }
         Command::Fit(a) => {
             let ds = read_dataset(&a.dataset)?;
+            warn_about(&ds);
             let init = match &a.init_ply {
                 None => None,
                 Some(p) => {
@@ -608,5 +636,16 @@ mod tests {
         let mut given = given_train_flags(m.subcommand_matches("fit").unwrap());
         given.sort();
         assert_eq!(given, ["beta", "min_confidence"]);
+    }
+
+    #[test]
+    fn an_error_message_names_each_cause_once() {
+        let io = std::io::Error::from_raw_os_error(40);
+        let os = io.to_string();
+        let e = anyhow::Error::new(screwsplat_data::DataError::io("a", io));
+        let message = error_message(&e);
+        assert_eq!(message.matches(&os).count(), 1, "{message}");
+        let chained = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_message(&chained), "outer: inner");
     }
 }

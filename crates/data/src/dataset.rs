@@ -146,6 +146,31 @@ impl Dataset {
         self.configurations.iter().map(|c| c.frames.len()).sum()
     }
 
+    /// Training frames that mark no background: no mask, and an image
+    /// without alpha or fully opaque (a JPEG, or a PNG saved without alpha).
+    pub fn unmasked_frames(&self) -> usize {
+        self.configurations
+            .iter()
+            .flat_map(|c| &c.frames)
+            .filter(|f| f.mask.is_none() && f.image.pixels().all(|p| p[3] == u8::MAX))
+            .count()
+    }
+
+    /// What a fit of this dataset accepts but its user should hear about,
+    /// one sentence each.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let unmasked = self.unmasked_frames();
+        if unmasked > 0 {
+            out.push(format!(
+                "{unmasked} of {} training images have no alpha channel (or are fully opaque) and no mask: \
+                 the fit takes their background for part of the object; give images with alpha or masks",
+                self.frame_count()
+            ));
+        }
+        out
+    }
+
     /// Evaluation configurations whose joint values differ from those of
     /// every training configuration (within [`SAME_VALUE_TOLERANCE`]): the
     /// ones appearance metrics at unseen configurations use. Evaluation

@@ -44,7 +44,16 @@ impl DataError {
 
     /// A required file or folder that does not exist.
     pub fn missing(path: impl Into<PathBuf>, what: &str) -> Self {
-        Self::invalid(path, format!("not found ({what})"))
+        let path = path.into();
+        // A dangling link exists as a name: say where it points.
+        let message = match std::fs::read_link(&path) {
+            Ok(target) => format!(
+                "a symbolic link to {}, which does not exist ({what})",
+                target.display()
+            ),
+            Err(_) => format!("not found ({what})"),
+        };
+        Self::invalid(path, message)
     }
 
     /// A JSON parse failure, keeping serde's line and column.

@@ -8,22 +8,91 @@ use std::path::{Path, PathBuf};
 /// Millimetres: the unit of 16-bit depth PNGs in every layout we read.
 pub const DEPTH_PNG_SCALE: f64 = 0.001;
 
-fn decode(path: &Path, what: &str) -> Result<DynamicImage, DataError> {
-    let reader = image::ImageReader::open(path).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            DataError::missing(path, what)
-        } else {
-            DataError::io(path, e)
-        }
-    })?;
-    let reader = reader
-        .with_guessed_format()
-        .map_err(|e| DataError::io(path, e))?;
+/// The largest image side any reader accepts: a header claiming more is a
+/// damaged or hostile file, refused before a pixel is decoded.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+
+/// Opens an image and reads its header only, returning the reader and the
+/// size the header declares, so that a size check can refuse the file before
+/// its pixels are decoded.
+fn open(
+    path: &Path,
+    what: &str,
+) -> Result<
+    (
+        image::ImageReader<std::io::BufReader<std::fs::File>>,
+        u32,
+        u32,
+    ),
+    DataError,
+> {
+    let opened = || {
+        let reader = image::ImageReader::open(path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::NotFound {
+                DataError::missing(path, what)
+            } else {
+                DataError::io(path, e)
+            }
+        })?;
+        reader
+            .with_guessed_format()
+            .map_err(|e| DataError::io(path, e))
+    };
+    let (w, h) = opened()?
+        .into_dimensions()
+        .map_err(|e| DataError::invalid(path, format!("cannot decode {what}: {e}")))?;
+    if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
+        return Err(DataError::invalid(
+            path,
+            format!("{what} is {w}x{h}: larger than {MAX_IMAGE_SIDE} pixels on a side"),
+        ));
+    }
+    let mut reader = opened()?;
+    // The header was checked; the limits also hold if the file changes
+    // between the two opens.
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE);
+    reader.limits(limits);
+    Ok((reader, w, h))
+}
+
+fn decode_reader(
+    reader: image::ImageReader<std::io::BufReader<std::fs::File>>,
+    path: &Path,
+    what: &str,
+) -> Result<DynamicImage, DataError> {
     // The file opened, so even an I/O error here means a truncated or
     // corrupt image.
     reader
         .decode()
         .map_err(|e| DataError::invalid(path, format!("cannot decode {what}: {e}")))
+}
+
+fn decode(path: &Path, what: &str) -> Result<DynamicImage, DataError> {
+    let (reader, _, _) = open(path, what)?;
+    decode_reader(reader, path, what)
+}
+
+/// The size an image file's header declares, read without decoding it.
+pub fn image_size(path: &Path) -> Result<(u32, u32), DataError> {
+    open(path, "the frame's image").map(|(_, w, h)| (w, h))
+}
+
+/// A colour image as RGBA (opaque where the file has no alpha), refused
+/// before decoding when its header's size differs from `expected`;
+/// `mismatch` words the error from the size the header declares.
+pub fn load_rgba_sized(
+    path: &Path,
+    expected: (u32, u32),
+    mismatch: impl FnOnce(u32, u32) -> String,
+) -> Result<RgbaImage, DataError> {
+    let what = "the frame's image";
+    let (reader, w, h) = open(path, what)?;
+    if (w, h) != expected {
+        return Err(DataError::invalid(path, mismatch(w, h)));
+    }
+    Ok(decode_reader(reader, path, what)?.to_rgba8())
 }
 
 /// A colour image as RGBA (opaque where the file has no alpha).
@@ -153,9 +222,14 @@ pub fn save_depth_png(
 /// scenes leave the extension out).
 pub fn resolve_with_extension(base: &Path, rel: &str) -> Result<PathBuf, PathBuf> {
     let p = base.join(rel);
-    if p.is_file() {
-        return Ok(p);
-    }
+    // A name that exists but is no readable file (a folder, a link loop, no
+    // permission) is returned when no extension matches, so that opening it
+    // reports why instead of "not found".
+    let exists = match std::fs::metadata(&p) {
+        Ok(m) if m.is_file() => return Ok(p),
+        Ok(_) => true,
+        Err(e) => e.kind() != std::io::ErrorKind::NotFound,
+    };
     for ext in ["png", "jpg", "jpeg"] {
         let mut s = p.clone().into_os_string();
         s.push(".");
@@ -165,7 +239,7 @@ pub fn resolve_with_extension(base: &Path, rel: &str) -> Result<PathBuf, PathBuf
             return Ok(q);
         }
     }
-    Err(p)
+    if exists { Ok(p) } else { Err(p) }
 }
 
 /// Compares two natural-order keys: digit runs compare as numbers, so

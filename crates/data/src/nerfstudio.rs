@@ -159,27 +159,33 @@ fn read_frame(
             ),
         )
     })?;
-    let image = images::load_rgba(&image_path)?;
-    let (iw, ih) = image.dimensions();
     let top = &file.intrinsics;
     let own = &f.intrinsics;
-    let size = |key: &str, v: Option<f64>, actual: u32| -> Result<u32, DataError> {
+    let size = |key: &str, v: Option<f64>| -> Result<Option<u32>, DataError> {
         match v {
-            None => Ok(actual),
-            Some(v) if v.fract() == 0.0 && v >= 1.0 && v <= u32::MAX as f64 => Ok(v as u32),
+            None => Ok(None),
+            Some(v) if v.fract() == 0.0 && v >= 1.0 && v <= u32::MAX as f64 => Ok(Some(v as u32)),
             Some(v) => Err(at(format!("{key} = {v} is not a positive whole number"))),
         }
     };
-    let w = size("w", own.w.or(top.w), iw)?;
-    let h = size("h", own.h.or(top.h), ih)?;
+    let (given_w, given_h) = (size("w", own.w.or(top.w))?, size("h", own.h.or(top.h))?);
+    let mismatch = |iw: u32, ih: u32, w: u32, h: u32| {
+        format!(
+            "image is {iw}x{ih} but {} gives w = {w}, h = {h} for frame {i}",
+            json.display()
+        )
+    };
+    // With the size given, the header is checked before any pixel is decoded.
+    let image = match (given_w, given_h) {
+        (Some(w), Some(h)) => {
+            images::load_rgba_sized(&image_path, (w, h), |iw, ih| mismatch(iw, ih, w, h))?
+        }
+        _ => images::load_rgba(&image_path)?,
+    };
+    let (iw, ih) = image.dimensions();
+    let (w, h) = (given_w.unwrap_or(iw), given_h.unwrap_or(ih));
     if (w, h) != (iw, ih) {
-        return Err(DataError::invalid(
-            &image_path,
-            format!(
-                "image is {iw}x{ih} but {} gives w = {w}, h = {h} for frame {i}",
-                json.display()
-            ),
-        ));
+        return Err(DataError::invalid(&image_path, mismatch(iw, ih, w, h)));
     }
     let fx = match own.fl_x.or(top.fl_x) {
         Some(fx) => fx,

@@ -243,7 +243,12 @@ enum Dtype {
 
 impl Dtype {
     fn parse(descr: &str) -> Result<Self, String> {
-        let (order, code) = descr.split_at(descr.len().min(1));
+        // The byte order is one ASCII character; anything else (a
+        // multi-byte character first) is no dtype.
+        let Some(order) = descr.get(..1) else {
+            return Err(format!("dtype '{descr}' is not supported"));
+        };
+        let code = &descr[1..];
         if code.starts_with('O') {
             return Err(format!(
                 "dtype '{descr}' holds pickled Python objects, which are not supported"
@@ -551,6 +556,11 @@ mod tests {
             (
                 "{'descr': '<c16', 'fortran_order': False, 'shape': (1,), }",
                 16,
+                "not supported",
+            ),
+            (
+                "{'descr': '\u{1ce}<f8', 'fortran_order': False, 'shape': (1,), }",
+                8,
                 "not supported",
             ),
             (

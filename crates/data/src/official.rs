@@ -390,25 +390,18 @@ fn read_config_folder(
     let depths_dir = folder.join("depths");
     let has_depths = depths_dir.is_dir();
     // One intrinsic.npy serves every image, so the sizes must agree; the
-    // first image's header gives the size (a broken one fails below).
-    let expected = image::image_dimensions(images_dir.join(&image_names[0])).ok();
+    // first image's header gives the size.
+    let (w, h) = images::image_size(&images_dir.join(&image_names[0]))?;
     let results: Vec<Result<Frame, DataError>> = image_names
         .par_iter()
         .map(|file| {
             let image_path = images_dir.join(file);
-            let image = images::load_rgba(&image_path)?;
-            let (w, h) = image.dimensions();
-            if let Some((w0, h0)) = expected
-                && (w, h) != (w0, h0)
-            {
-                return Err(DataError::invalid(
-                    &image_path,
-                    format!(
-                        "image is {w}x{h} but {} is {w0}x{h0} (one intrinsic.npy serves all images)",
-                        image_names[0]
-                    ),
-                ));
-            }
+            let image = images::load_rgba_sized(&image_path, (w, h), |iw, ih| {
+                format!(
+                    "image is {iw}x{ih} but {} is {w}x{h} (one intrinsic.npy serves all images)",
+                    image_names[0]
+                )
+            })?;
             let intrinsics = Intrinsics::from_matrix_rows(k, w, h)
                 .map_err(|m| DataError::invalid(&k_path, m))?;
             let frame_name = stem(&image_path);
@@ -417,7 +410,10 @@ fn read_config_folder(
                 .matrix4()
                 .map_err(|m| DataError::invalid(&ext_path, m))?;
             let pose = Rigid::from_rows(m).map_err(|e| {
-                DataError::invalid(&ext_path, format!("not a rigid world-to-camera transform: {e}"))
+                DataError::invalid(
+                    &ext_path,
+                    format!("not a rigid world-to-camera transform: {e}"),
+                )
             })?;
             let mut depth = None;
             if has_depths {

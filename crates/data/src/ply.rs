@@ -55,11 +55,11 @@ pub fn parse_ply(bytes: &[u8]) -> Result<Vec<DVec3>, String> {
     let mut points = Vec::with_capacity(vertex.count.min(bytes.len() / 3));
     reader
         .read("vertex", |row| {
-            points.push(DVec3::new(
-                row.get(xyz[0]),
-                row.get(xyz[1]),
-                row.get(xyz[2]),
-            ));
+            let p = DVec3::new(row.get(xyz[0]), row.get(xyz[1]), row.get(xyz[2]));
+            if !p.is_finite() {
+                return Err(format!("vertex {} is not finite ({p})", points.len()));
+            }
+            points.push(p);
             Ok(())
         })
         .map_err(|e| e.to_string())?;

@@ -402,6 +402,99 @@ fn npy_layouts_that_are_not_supported() {
     }
 }
 
+/// A PNG that is only a signature, a header declaring `w` x `h` and the
+/// first bytes of its pixels: no decoder can get past the header, so an error about its size proves the
+/// header was read first.
+fn png_header_only(path: &Path, w: u32, h: u32) {
+    let mut ihdr = b"IHDR".to_vec();
+    ihdr.extend(w.to_be_bytes());
+    ihdr.extend(h.to_be_bytes());
+    ihdr.extend([8, 6, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(13u32.to_be_bytes());
+    png.extend(&ihdr);
+    png.extend(crc32fast::hash(&ihdr).to_be_bytes());
+    // The start of the pixel data (the decoder reads up to it for the
+    // header), then nothing.
+    let idat = b"IDAT\x78\x9c".to_vec();
+    png.extend(2u32.to_be_bytes());
+    png.extend(&idat);
+    png.extend(crc32fast::hash(&idat).to_be_bytes());
+    std::fs::write(path, png).unwrap();
+}
+
+#[test]
+fn image_sizes_are_checked_from_the_header_before_decoding() {
+    let (_t, dir) = official();
+    png_header_only(&dir.join("train/0/images/image_002.png"), 9000, 9000);
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &["image_002.png", "9000x9000", "one intrinsic.npy"],
+    );
+
+    let (_t, dir) = ours();
+    png_header_only(&dir.join("train/1/images/image_001.png"), 9000, 9000);
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &["image_001.png", "9000x9000", "w = 8, h = 6"],
+    );
+
+    // Beyond any sane size, whatever the intrinsics say.
+    let (_t, dir) = official();
+    png_header_only(&dir.join("train/0/images/image_000.png"), 40000, 6);
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &["image_000.png", "40000x6", "larger than 16384"],
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn links_that_loop_or_dangle_say_so() {
+    let (_t, dir) = ours();
+    let image = dir.join("train/0/images/image_001.png");
+    std::fs::remove_file(&image).unwrap();
+    std::os::unix::fs::symlink("image_001.png", &image).unwrap();
+    let err = expect_err(read_dataset(&dir));
+    assert_mentions(&err, &["image_001.png", "symbolic links"]);
+    assert!(!err.to_string().contains("not found"), "{err}");
+
+    let (_t, dir) = ours();
+    let image = dir.join("train/0/images/image_001.png");
+    std::fs::remove_file(&image).unwrap();
+    std::os::unix::fs::symlink("elsewhere.png", &image).unwrap();
+    assert_mentions(
+        &expect_err(read_dataset(&dir)),
+        &[
+            "image_001.png",
+            "a symbolic link to elsewhere.png, which does not exist",
+        ],
+    );
+
+    let tmp = tempfile::tempdir().unwrap();
+    let looped = tmp.path().join("loop");
+    std::os::unix::fs::symlink("loop", &looped).unwrap();
+    let err = expect_err(read_dataset(&looped));
+    assert_mentions(&err, &["loop", "symbolic links"]);
+}
+
+#[test]
+fn images_without_alpha_or_mask_are_warned_about() {
+    let (_t, dir) = ours();
+    assert_eq!(read_dataset(&dir).unwrap().warnings(), Vec::<String>::new());
+    for i in 0..2 {
+        let path = dir.join(format!("train/0/images/image_00{i}.png"));
+        let rgb = image::open(&path).unwrap().to_rgb8();
+        rgb.save(&path).unwrap();
+    }
+    let ds = read_dataset(&dir).unwrap();
+    assert_eq!(ds.unmasked_frames(), 2);
+    let warnings = ds.warnings();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].starts_with("2 of "), "{}", warnings[0]);
+    assert!(warnings[0].contains("no alpha channel"), "{}", warnings[0]);
+}
+
 #[test]
 fn image_sizes_that_disagree_with_intrinsics() {
     let (_t, dir) = ours();

@@ -597,6 +597,12 @@ fn decode(bytes: &[u8]) -> std::result::Result<Splats, String> {
             *ls = [v; 3];
         }
     }
+    // Finite inputs can still give non-finite derived values (neighbour
+    // distances that overflow): nothing unusable leaves the decoder.
+    s.validate().map_err(|e| match lay.scale {
+        Some(_) => e.to_string(),
+        None => format!("{e} (its scales are derived from neighbour distances)"),
+    })?;
     Ok(s)
 }
 

@@ -133,8 +133,14 @@ pub fn load_run(run: &Path) -> Result<(Model, RunReport)> {
 /// report prints them in f64 from the model's f32 parameters).
 const VALUE_TOLERANCE: f64 = 1e-6;
 
+/// Whether a value printed in a report is the model's `m` (written so that
+/// NaN counts as disagreement).
+fn close(v: f64, m: f64) -> bool {
+    (v - m).abs() <= VALUE_TOLERANCE * (1.0 + m.abs())
+}
+
 /// Whether `report` describes `model`: its format, configuration count,
-/// and each joint's screw, kind and values.
+/// and each joint's screw, kind, values, axis, origin and limits.
 fn check_agreement(model: &Model, report: &RunReport) -> std::result::Result<(), String> {
     // An empty format is a hand-written report, which is read leniently.
     if !report.format.is_empty() && report.format != REPORT_FORMAT {
@@ -162,6 +168,7 @@ fn check_agreement(model: &Model, report: &RunReport) -> std::result::Result<(),
             model.min_confidence
         ));
     }
+    let derived = joints(model, model.min_confidence);
     for (i, j) in report.joints.iter().enumerate() {
         let n_screws = model.screws.len();
         if j.screw >= n_screws {
@@ -185,12 +192,23 @@ fn check_agreement(model: &Model, report: &RunReport) -> std::result::Result<(),
         }
         for (k, &v) in j.angles.iter().enumerate() {
             let m = model.angles.angle(k, j.screw);
-            // Written so that NaN counts as disagreement.
-            let close = (v - m).abs() <= VALUE_TOLERANCE * (1.0 + m.abs());
-            if !close {
+            if !close(v, m) {
                 return Err(format!(
                     "joint {i} has value {v} in configuration {k}, the model {m}"
                 ));
+            }
+        }
+        // The commands take axes and limits from the report: they must be
+        // the model's.
+        if let Some(d) = derived.iter().find(|d| d.screw == j.screw) {
+            for (what, got, want) in [
+                ("axis", &j.axis[..], &d.axis[..]),
+                ("origin", &j.origin[..], &d.origin[..]),
+                ("limits", &j.limits[..], &d.limits[..]),
+            ] {
+                if !got.iter().zip(want).all(|(&a, &b)| close(a, b)) {
+                    return Err(format!("joint {i} has {what} {got:?}, the model {want:?}"));
+                }
             }
         }
     }
@@ -386,6 +404,18 @@ mod tests {
             (
                 Box::new(|r| r.joints[0].angles[1] += 0.01),
                 "in configuration 1, the model",
+            ),
+            (
+                Box::new(|r| r.joints[1].axis[2] = -r.joints[1].axis[2]),
+                "joint 1 has axis",
+            ),
+            (
+                Box::new(|r| r.joints[0].origin[0] += 0.001),
+                "joint 0 has origin",
+            ),
+            (
+                Box::new(|r| r.joints[0].limits[1] = 3.0),
+                "joint 0 has limits [",
             ),
         ];
         for (edit, expect) in cases {
