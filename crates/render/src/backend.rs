@@ -23,6 +23,19 @@ pub struct RenderImages {
     pub label_weights: Option<Vec<f32>>,
 }
 
+/// Where the time of one forward pass went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ForwardTimes {
+    /// Projecting every Gaussian (covariance, conic, SH colour, radius).
+    pub project: std::time::Duration,
+    /// Sorting the visible Gaussians by depth and binning them into tiles.
+    pub sort_bin: std::time::Duration,
+    /// Blending the tiles front to back.
+    pub blend: std::time::Duration,
+    /// Tiles to row-major images, background added.
+    pub compose: std::time::Duration,
+}
+
 /// Counters of one forward pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RenderStats {
@@ -35,6 +48,8 @@ pub struct RenderStats {
     /// Gaussian-pixel evaluations made by the blending loop (including
     /// masked lanes of the 8-pixel chunks).
     pub evaluated_pairs: u64,
+    /// Time per stage.
+    pub times: ForwardTimes,
 }
 
 /// The result of a forward pass: images, per-Gaussian screen radii, counters,

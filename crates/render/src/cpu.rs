@@ -1,6 +1,8 @@
 //! The CPU implementation of [`RasterBackend`].
 
-use crate::backend::{ImageGrads, RasterBackend, RenderImages, RenderStats, Rendered};
+use crate::backend::{
+    ForwardTimes, ImageGrads, RasterBackend, RenderImages, RenderStats, Rendered,
+};
 use crate::config::{CamF32, RasterConfig};
 use crate::error::RenderError;
 use crate::gaussians::{Gaussians, Gradients};
@@ -74,6 +76,7 @@ fn forward(
     let n = g.len();
     let (w, h) = (cam.width as usize, cam.height as usize);
 
+    let started = std::time::Instant::now();
     // Project every Gaussian and count its tiles.
     let mut splats = vec![Splat::default(); n];
     let mut radii = vec![0u32; n];
@@ -117,6 +120,7 @@ fn forward(
             index: bad_sh,
         });
     }
+    let projected = std::time::Instant::now();
     // Pair slots in Gaussian order (exclusive prefix sum).
     let mut acc = 0u32;
     for c in ntile.iter_mut() {
@@ -148,6 +152,7 @@ fn forward(
     let nl = g.labels.as_ref().map_or(0, |l| l.count);
     let splat_labels = g.labels.as_ref().map(|l| &l.ids[..]);
 
+    let binned = std::time::Instant::now();
     let mut rgb_t = vec![0.0f32; ntiles * 3 * TP];
     let mut depth_t = vec![0.0f32; ntiles * TP];
     let mut alpha_t = vec![0.0f32; ntiles * TP];
@@ -192,6 +197,7 @@ fn forward(
         })
         .sum();
 
+    let blended = std::time::Instant::now();
     // Tile-major to row-major, adding the background.
     let bg = cfg.background;
     let tiles_x = bin.tiles_x;
@@ -234,6 +240,12 @@ fn forward(
         culled_huge_scale,
         tile_pairs: bin.entries.len(),
         evaluated_pairs: evaluated,
+        times: ForwardTimes {
+            project: projected - started,
+            sort_bin: binned - projected,
+            blend: blended - binned,
+            compose: blended.elapsed(),
+        },
     };
     Ok(Rendered {
         images: RenderImages {

@@ -88,7 +88,7 @@ pub mod reference;
 mod sh;
 pub mod sh_rotation;
 
-pub use backend::{ImageGrads, RasterBackend, RenderImages, RenderStats, Rendered};
+pub use backend::{ForwardTimes, ImageGrads, RasterBackend, RenderImages, RenderStats, Rendered};
 pub use config::{ALPHA_MIN, RasterConfig};
 pub use cpu::{CpuBackend, CpuState};
 pub use error::RenderError;

@@ -6,6 +6,7 @@ use crate::config::{Schedule, Spawn, TrainConfig};
 use crate::densify::{DensifyConfig, DensifyStats, densify_and_prune, reset_opacity};
 use crate::grads::Grads;
 use crate::log::LogRecord;
+use crate::profile::{Stage, StageTimes};
 use crate::report::WEAK_FOLD_COST;
 use crate::schedule::{Frozen, LearningRates};
 use crate::step::{Posed, RenderStep, StepGrads};
@@ -143,6 +144,8 @@ pub struct Trainer<'a> {
     pub retyped: Vec<crate::retype::RetypeDecision>,
     /// Invisible Gaussians removed at the pruning step.
     pub pruned_invisible: usize,
+    /// Where the time of the last step went.
+    pub step_times: StageTimes,
 }
 
 /// The seed of start `start` of a fit seeded `seed`. Start 0 keeps the
@@ -252,6 +255,7 @@ impl<'a> Trainer<'a> {
             splits: Vec::new(),
             retyped: Vec::new(),
             pruned_invisible: 0,
+            step_times: StageTimes::default(),
         })
     }
 
@@ -329,7 +333,10 @@ impl<'a> Trainer<'a> {
         let target = frame.rgb_over_white();
         let ropts = self.replicate_options();
         let m = &self.model;
+        let mut times = StageTimes::default();
+        let t = Instant::now();
         let posed = Posed::new(m, &m.angles, ci, &ropts);
+        times.add(Stage::Replicate, t.elapsed());
         let render_err = |e: screwsplat_render::RenderError| TrainError::Render {
             step,
             message: e.to_string(),
@@ -338,6 +345,7 @@ impl<'a> Trainer<'a> {
             render: fwd,
             loss,
             grads: step_grads,
+            times: step_times,
         } = posed
             .render_loss_grad(
                 &self.backend,
@@ -348,6 +356,19 @@ impl<'a> Trainer<'a> {
                 true,
             )
             .map_err(render_err)?;
+        let f = fwd.stats.times;
+        for (stage, d) in [
+            (Stage::Project, f.project),
+            (Stage::SortBin, f.sort_bin),
+            (Stage::Blend, f.blend),
+            (Stage::Compose, f.compose),
+            (Stage::Loss, step_times.loss),
+            (Stage::RasterBackward, step_times.raster_backward),
+            (Stage::ModelBackward, step_times.model_backward),
+        ] {
+            times.add(stage, d);
+        }
+        let t = Instant::now();
         let psnr = screwsplat_render::psnr(&fwd.images.rgb, &target).map_err(render_err)? as f32;
         let l1 = fwd
             .images
@@ -364,6 +385,7 @@ impl<'a> Trainer<'a> {
         } else {
             f64::NAN
         };
+        times.add(Stage::Metrics, t.elapsed());
         // Asked for, the gradients are missing only when the loss is not finite.
         let Some(StepGrads {
             replicas: g,
@@ -372,6 +394,7 @@ impl<'a> Trainer<'a> {
         else {
             return Err(self.non_finite("the image loss"));
         };
+        let t = Instant::now();
         let mut grads = Grads::from_model_grads_owned(mg, m.n_configs());
         let mut total = loss;
         if self.config.spawn.is_none() && step < s.screw_prune_at {
@@ -382,6 +405,8 @@ impl<'a> Trainer<'a> {
         if let Some(what) = grads.first_non_finite() {
             return Err(self.non_finite(&format!("the gradient of {what}")));
         }
+        times.add(Stage::FiniteCheck, t.elapsed());
+        let t = Instant::now();
         if step < s.densify_until {
             self.stats.accumulate_weighted(
                 posed.map(),
@@ -390,15 +415,23 @@ impl<'a> Trainer<'a> {
                 &fwd.radii,
             );
         }
+        times.add(Stage::DensifyStatistics, t.elapsed());
+        let t = Instant::now();
         let frozen = self.frozen();
         let motion = self.config.motion_factor(&self.schedule, step);
         self.optimizer
             .step_scaled(&mut self.model, &grads, step, &frozen, motion);
+        times.add(Stage::Optimizer, t.elapsed());
+        let t = Instant::now();
         if let Some(group) = first_non_finite_parameter(&self.model) {
             return Err(self.non_finite(&format!("the parameter group '{group}'")));
         }
+        times.add(Stage::FiniteCheck, t.elapsed());
         self.step += 1;
+        let t = Instant::now();
         self.after_step()?;
+        times.add(Stage::Structural, t.elapsed());
+        self.step_times = times;
         self.window.loss += total as f64;
         self.window.psnr += psnr as f64;
         self.window.l1 += l1;
@@ -675,6 +708,7 @@ impl<'a> Trainer<'a> {
             splits: Vec::new(),
             retyped: Vec::new(),
             pruned_invisible: 0,
+            step_times: StageTimes::default(),
         };
         for _ in 0..self.config.refit_steps {
             match copy.step_once() {
@@ -776,7 +810,11 @@ fn settle_after_prune(model: &mut Model, optimizer: &mut ModelOptimizer, joint_r
 /// The first parameter group of `model` holding a NaN or infinity.
 pub fn first_non_finite_parameter(model: &Model) -> Option<&'static str> {
     let g = &model.gaussians;
-    let bad = |v: &[f32]| v.iter().any(|x| !x.is_finite());
+    let bad = |v: &[f32]| {
+        use rayon::prelude::*;
+        v.par_chunks(1 << 14)
+            .any(|c| !c.iter().fold(true, |ok, x| ok & x.is_finite()))
+    };
     if bad(g.means.as_flattened()) {
         return Some("means");
     }

@@ -17,6 +17,7 @@
 //! all), the cheapest fold is applied when its relative loss
 //! increase is below a tolerance, and this repeats until no fold is cheap.
 
+use rayon::prelude::*;
 use screwsplat_data::Dataset;
 use screwsplat_math::JointKind;
 use screwsplat_model::{FoldTarget, Model, ReplicateOptions, replicate};
@@ -158,35 +159,60 @@ impl<'a> FoldViews<'a> {
         }
         let n = picked.len().max(1) as f64;
         let mut sum = 0.0;
-        let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
-        for at in picked {
-            let (ci, fi, target) = &self.views[at];
-            let frame = &self.dataset.configurations[*ci].frames[*fi];
-            let cam = frame.camera;
+        // Views are rendered a batch at a time, one per worker, but their
+        // terms are summed and checked against `bound` in view order, so
+        // the result is the sequential one to the bit; at most a batch's
+        // worth of views past the stopping point is rendered for nothing.
+        let batch = rayon::current_num_threads().max(1);
+        let mut i = 0;
+        while i < picked.len() {
             // Views come grouped by configuration: one replication serves
             // all the views of a configuration.
-            if replicated.as_ref().is_none_or(|(c, _)| c != ci) {
-                let (gs, _, _) =
-                    replicate(&model.gaussians, &model.screws, &model.angles, *ci, ropts);
-                replicated = Some((*ci, gs));
-            }
-            let gs = &replicated.as_ref().expect("replicated above").1;
-            let out = CpuBackend.forward(gs, &cam, raster)?;
-            let rgb = &out.images.rgb;
-            let l1 = rgb
+            let ci = self.views[picked[i]].0;
+            let end = picked[i..]
                 .iter()
-                .zip(target)
-                .map(|(a, b)| (a - b).abs() as f64)
-                .sum::<f64>()
-                / target.len().max(1) as f64;
-            let prepared = self.ssim_targets[at].as_ref().map_err(Clone::clone)?;
-            let s = ssim_to(rgb, prepared)? as f64;
-            sum += (1.0 - lambda as f64) * l1 + lambda as f64 * (1.0 - s);
-            if sum / n - lambda as f64 * SSIM_ROUNDING > bound {
-                break;
+                .position(|&at| self.views[at].0 != ci)
+                .map_or(picked.len(), |p| i + p);
+            let (gs, _, _) = replicate(&model.gaussians, &model.screws, &model.angles, ci, ropts);
+            for chunk in picked[i..end].chunks(batch) {
+                let terms: Vec<Result<f64, RenderError>> = chunk
+                    .par_iter()
+                    .map(|&at| self.term(at, &gs, raster, lambda))
+                    .collect();
+                for term in terms {
+                    sum += term?;
+                    if sum / n - lambda as f64 * SSIM_ROUNDING > bound {
+                        return Ok(sum / n);
+                    }
+                }
             }
+            i = end;
         }
         Ok(sum / n)
+    }
+
+    /// View `at`'s term of the loss, `(1 - lambda) L1 + lambda (1 - SSIM)`,
+    /// for the replicated Gaussians `gs` of its configuration.
+    fn term(
+        &self,
+        at: usize,
+        gs: &screwsplat_render::Gaussians,
+        raster: &RasterConfig,
+        lambda: f32,
+    ) -> Result<f64, RenderError> {
+        let (ci, fi, target) = &self.views[at];
+        let cam = self.dataset.configurations[*ci].frames[*fi].camera;
+        let out = CpuBackend.forward(gs, &cam, raster)?;
+        let rgb = &out.images.rgb;
+        let l1 = rgb
+            .iter()
+            .zip(target)
+            .map(|(a, b)| (a - b).abs() as f64)
+            .sum::<f64>()
+            / target.len().max(1) as f64;
+        let prepared = self.ssim_targets[at].as_ref().map_err(Clone::clone)?;
+        let s = ssim_to(rgb, prepared)? as f64;
+        Ok((1.0 - lambda as f64) * l1 + lambda as f64 * (1.0 - s))
     }
 }
 

@@ -13,6 +13,7 @@ pub mod fold;
 pub mod grads;
 pub mod log;
 pub mod optimizer_state;
+pub mod profile;
 pub mod report;
 pub mod retype;
 pub mod run;

@@ -6,12 +6,12 @@ pub use crate::checkpoint::{StartChoice, dataset_fingerprint};
 use crate::config::TrainConfig;
 use crate::fit::{StepInfo, TrainError, Trainer, phase};
 use crate::log::{TrainLog, plot_curves, read_log};
+use crate::profile::{Profile, Stage};
 use crate::report::peak_memory_mib;
 use screwsplat_data::Dataset;
 use screwsplat_model::save_model;
 use screwsplat_render::{CpuBackend, RasterBackend};
 use screwsplat_run::{REPORT_FORMAT, RunPaths, RunReport, joints};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -70,7 +70,7 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
     screwsplat_files::write_atomic(path, bytes).map_err(|e| TrainError::Io(e.to_string()))
 }
 
-type PhaseTime = BTreeMap<String, (f64, u64)>;
+type PhaseTime = Profile;
 
 /// Where the steps of one trainer fall in the whole fit, for progress.
 struct FitProgress<'p> {
@@ -105,9 +105,8 @@ fn train_to(
         let ph = phase(&t.schedule, t.step).to_string();
         let t0 = Instant::now();
         let (loss, psnr) = t.step_once()?;
-        let e = phase_time.entry(ph).or_default();
-        e.0 += t0.elapsed().as_secs_f64();
-        e.1 += 1;
+        let mut stages = t.step_times;
+        let t1 = Instant::now();
         window_steps += 1;
         if compares && window.contains(&t.step) {
             meta.window.0 += loss as f64;
@@ -140,6 +139,11 @@ fn train_to(
                 meta,
             )?;
         }
+        stages.add(Stage::LogCheckpoint, t1.elapsed());
+        phase_time
+            .entry(ph)
+            .or_default()
+            .record(&stages, t0.elapsed().as_secs_f64());
     }
     Ok(seconds_before + started.elapsed().as_secs_f64())
 }
@@ -613,7 +617,7 @@ fn report(
         base_gaussians: base,
         steps_per_second: phase_time
             .iter()
-            .map(|(k, (s, n))| (k.clone(), *n as f64 / s.max(1e-9)))
+            .map(|(k, p)| (k.clone(), p.steps_per_second()))
             .collect(),
         threads: rayon::current_num_threads(),
         dataset: opts.dataset_path.clone(),
@@ -626,6 +630,7 @@ fn report(
             "retyped": t.retyped,
             "pruned_invisible": t.pruned_invisible,
             "starts": starts,
+            "profile": crate::profile::to_json(phase_time),
         }),
     }
 }

@@ -13,6 +13,7 @@ use screwsplat_render::{
     Gaussians, Gradients, ImageGrads, RasterBackend, RasterConfig, RenderError, Rendered,
     loss_and_grad,
 };
+use std::time::{Duration, Instant};
 
 /// A model's Gaussians and screws at some joint angles, replicated for one
 /// configuration: ready to render from any number of cameras.
@@ -33,6 +34,20 @@ pub struct RenderStep<S> {
     pub loss: f32,
     /// The loss's gradients, when asked for and the loss is finite.
     pub grads: Option<StepGrads>,
+    /// Where the time went.
+    pub times: StepTimes,
+}
+
+/// Time of the stages of one [`RenderStep`] after the rasterizer's forward
+/// pass (whose stages are in its [`screwsplat_render::RenderStats`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepTimes {
+    /// The loss and its image gradient.
+    pub loss: Duration,
+    /// The rasterizer's backward pass.
+    pub raster_backward: Duration,
+    /// The replication's backward pass onto the model parameters.
+    pub model_backward: Duration,
 }
 
 /// The gradients of one [`RenderStep`]'s loss.
@@ -92,15 +107,21 @@ impl<'a> Posed<'a> {
             camera.intrinsics.height as usize,
         );
         let render = backend.forward(&self.gaussians, camera, raster)?;
+        let mut times = StepTimes::default();
+        let t = Instant::now();
         let (loss, d_rgb) = loss_and_grad(&render.images.rgb, target, w, h, lambda_dssim)?;
+        times.loss = t.elapsed();
         let grads = if grad && loss.is_finite() {
             let image_grads = ImageGrads {
                 rgb: &d_rgb,
                 alpha: None,
                 depth: None,
             };
+            let t = Instant::now();
             let replicas =
                 backend.backward(&self.gaussians, camera, raster, &render, &image_grads)?;
+            times.raster_backward = t.elapsed();
+            let t = Instant::now();
             let m = self.model;
             let model = backward(
                 &m.gaussians,
@@ -111,6 +132,7 @@ impl<'a> Posed<'a> {
                 &self.cache,
                 &replicas,
             );
+            times.model_backward = t.elapsed();
             Some(StepGrads { replicas, model })
         } else {
             None
@@ -119,6 +141,7 @@ impl<'a> Posed<'a> {
             render,
             loss,
             grads,
+            times,
         })
     }
 }
