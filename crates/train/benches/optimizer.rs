@@ -42,6 +42,21 @@ fn bench(c: &mut Criterion) {
             optimizer.step_scaled(&mut model, &grads, step, &frozen, 1.0);
         })
     });
+    // Moments left to decay with no gradient for 850 steps, as those of
+    // Gaussians no view reaches: the first moments are subnormal by then.
+    let (mut decayed, mut decayed_optimizer, grads) = setup();
+    decayed_optimizer.step_scaled(&mut decayed, &grads, 1, &frozen, 1.0);
+    let zero = Grads::zeros(&decayed);
+    for t in 2..=850 {
+        decayed_optimizer.step_scaled(&mut decayed, &zero, t, &frozen, 1.0);
+    }
+    let mut t = 850;
+    c.bench_function("adam_step_20k_sh3_16_screws_subnormal_moments", |b| {
+        b.iter(|| {
+            t += 1;
+            decayed_optimizer.step_scaled(&mut decayed, &zero, t, &frozen, 1.0);
+        })
+    });
     c.bench_function("non_finite_check_20k_sh3_16_screws", |b| {
         b.iter(|| black_box(first_non_finite_parameter(black_box(&model))))
     });

@@ -156,6 +156,8 @@ trait Real:
 {
     fn from_f64(x: f64) -> Self;
     fn sqrt(self) -> Self;
+    /// Zero for a subnormal value, the value otherwise.
+    fn flush(self) -> Self;
 }
 
 impl Real for f32 {
@@ -165,6 +167,13 @@ impl Real for f32 {
     fn sqrt(self) -> Self {
         f32::sqrt(self)
     }
+    fn flush(self) -> Self {
+        // On the bits, so that no float operation sees the subnormal and
+        // the loop stays vectorised.
+        let bits = self.to_bits();
+        let normal = ((bits & 0x7fff_ffff) >= f32::MIN_POSITIVE.to_bits()) as u32;
+        f32::from_bits(bits & normal.wrapping_neg())
+    }
 }
 
 impl Real for f64 {
@@ -173,6 +182,11 @@ impl Real for f64 {
     }
     fn sqrt(self) -> Self {
         f64::sqrt(self)
+    }
+    fn flush(self) -> Self {
+        let bits = self.to_bits();
+        let normal = ((bits & (u64::MAX >> 1)) >= f64::MIN_POSITIVE.to_bits()) as u64;
+        f64::from_bits(bits & normal.wrapping_neg())
     }
 }
 
@@ -208,7 +222,12 @@ impl<T: Real> Consts<T> {
 #[inline(always)]
 fn kernel<T: Real>(p: &mut [T], g: &[T], m: &mut [T], v: &mut [T], k: Consts<T>, step: T) {
     for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-        *m += k.one_minus_b1 * (g - *m);
+        // A first moment that decays into the subnormal range (that of a
+        // Gaussian no view has reached for some 800 steps) is flushed to
+        // zero: arithmetic on subnormals is many times slower on common
+        // CPUs, and at that size it moves neither its parameter nor, once a
+        // gradient arrives, the next moment.
+        *m = (*m + k.one_minus_b1 * (g - *m)).flush();
         *v = *v * k.b2 + k.one_minus_b2 * g * g;
         *p -= step * (*m / (v.sqrt() / k.bc2_sqrt + k.eps));
     }
@@ -628,6 +647,31 @@ impl ModelOptimizer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_subnormals_are_flushed() {
+        for x in [1.0f32, -2.5e-3, f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 3e38] {
+            assert_eq!(x.flush().to_bits(), x.to_bits());
+        }
+        for x in [f32::MIN_POSITIVE / 2.0, -1e-40f32, f32::from_bits(1), 0.0] {
+            assert_eq!(x.flush(), 0.0, "{x:e}");
+        }
+        for x in [1.0f64, -f64::MIN_POSITIVE] {
+            assert_eq!(x.flush().to_bits(), x.to_bits());
+        }
+        assert_eq!((f64::MIN_POSITIVE / 4.0).flush(), 0.0);
+    }
+
+    #[test]
+    fn a_decayed_first_moment_reaches_zero_not_a_subnormal() {
+        let (mut p, mut m, mut v) = ([0.5f32], [1e-4f32], [1e-8f32]);
+        for t in 1..=1000 {
+            let (k, bc1) = Consts::<f32>::at(t);
+            kernel(&mut p, &[0.0], &mut m, &mut v, k, (1e-3 / bc1) as f32);
+            assert!(m[0] == 0.0 || m[0].abs() >= f32::MIN_POSITIVE, "{:e}", m[0]);
+        }
+        assert_eq!(m[0], 0.0);
+    }
     use crate::grads::fixtures::{grads, model};
     use screwsplat_math::Screw;
     use screwsplat_model::ScrewPrimitive;
