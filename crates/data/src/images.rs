@@ -2,7 +2,7 @@
 //! masks, 16-bit depth and 8-bit part ids.
 
 use crate::error::DataError;
-use image::{DynamicImage, GrayImage, ImageBuffer, Luma, RgbaImage};
+use image::{DynamicImage, GrayImage, ImageBuffer, ImageDecoder, Luma, RgbaImage};
 use std::path::{Path, PathBuf};
 
 /// Millimetres: the unit of 16-bit depth PNGs in every layout we read.
@@ -12,66 +12,47 @@ pub const DEPTH_PNG_SCALE: f64 = 0.001;
 /// damaged or hostile file, refused before a pixel is decoded.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
-/// Opens an image and reads its header only, returning the reader and the
-/// size the header declares, so that a size check can refuse the file before
-/// its pixels are decoded.
-fn open(
-    path: &Path,
-    what: &str,
-) -> Result<
-    (
-        image::ImageReader<std::io::BufReader<std::fs::File>>,
-        u32,
-        u32,
-    ),
-    DataError,
-> {
-    let opened = || {
-        let reader = image::ImageReader::open(path).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::NotFound {
-                DataError::missing(path, what)
-            } else {
-                DataError::io(path, e)
-            }
-        })?;
-        reader
-            .with_guessed_format()
-            .map_err(|e| DataError::io(path, e))
-    };
-    let (w, h) = opened()?
-        .into_dimensions()
+/// Opens an image and reads its header only, returning its decoder and the
+/// size the header declares, so that a size check can refuse the file
+/// before its pixels are decoded.
+fn open(path: &Path, what: &str) -> Result<(impl ImageDecoder, u32, u32), DataError> {
+    let reader = image::ImageReader::open(path).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            DataError::missing(path, what)
+        } else {
+            DataError::io(path, e)
+        }
+    })?;
+    let decoder = reader
+        .with_guessed_format()
+        .map_err(|e| DataError::io(path, e))?
+        .into_decoder()
         .map_err(|e| DataError::invalid(path, format!("cannot decode {what}: {e}")))?;
+    let (w, h) = decoder.dimensions();
     if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
         return Err(DataError::invalid(
             path,
             format!("{what} is {w}x{h}: larger than {MAX_IMAGE_SIDE} pixels on a side"),
         ));
     }
-    let mut reader = opened()?;
-    // The header was checked; the limits also hold if the file changes
-    // between the two opens.
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_IMAGE_SIDE);
-    limits.max_image_height = Some(MAX_IMAGE_SIDE);
-    reader.limits(limits);
-    Ok((reader, w, h))
+    Ok((decoder, w, h))
 }
 
-fn decode_reader(
-    reader: image::ImageReader<std::io::BufReader<std::fs::File>>,
+/// Decodes the pixels behind a header [`open`] read.
+fn decode_pixels(
+    decoder: impl ImageDecoder,
     path: &Path,
     what: &str,
 ) -> Result<DynamicImage, DataError> {
     // The file opened, so even an I/O error here means a truncated or
     // corrupt image.
-    reader
-        .decode()
+    DynamicImage::from_decoder(decoder)
         .map_err(|e| DataError::invalid(path, format!("cannot decode {what}: {e}")))
 }
 
 fn decode(path: &Path, what: &str) -> Result<DynamicImage, DataError> {
-    let (reader, _, _) = open(path, what)?;
-    decode_reader(reader, path, what)
+    let (decoder, _, _) = open(path, what)?;
+    decode_pixels(decoder, path, what)
 }
 
 /// The size an image file's header declares, read without decoding it.
@@ -88,11 +69,11 @@ pub fn load_rgba_sized(
     mismatch: impl FnOnce(u32, u32) -> String,
 ) -> Result<RgbaImage, DataError> {
     let what = "the frame's image";
-    let (reader, w, h) = open(path, what)?;
+    let (decoder, w, h) = open(path, what)?;
     if (w, h) != expected {
         return Err(DataError::invalid(path, mismatch(w, h)));
     }
-    Ok(decode_reader(reader, path, what)?.to_rgba8())
+    Ok(decode_pixels(decoder, path, what)?.to_rgba8())
 }
 
 /// A colour image as RGBA (opaque where the file has no alpha).

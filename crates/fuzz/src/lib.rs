@@ -140,6 +140,8 @@ pub fn run(target: &dyn Target, cases: u64, seed: u64) -> Tally {
 /// Seeded mutations of bytes and of JSON trees.
 pub struct Mutator {
     rng: ChaCha8Rng,
+    words: [Vec<u8>; 12],
+    values: Vec<Value>,
 }
 
 /// Bytes that often sit at a parser's edge cases.
@@ -180,6 +182,8 @@ impl Mutator {
     pub fn new(seed: u64) -> Self {
         Self {
             rng: ChaCha8Rng::seed_from_u64(seed),
+            words: special_words(),
+            values: special_values(),
         }
     }
 
@@ -229,10 +233,9 @@ impl Mutator {
                 }
                 6 => out.truncate(at),
                 7 => {
-                    let words = special_words();
-                    let word = &words[self.below(words.len())];
+                    let word = self.words[self.below(self.words.len())].clone();
                     let end = (at + word.len()).min(len);
-                    out.splice(at..end, word.iter().copied());
+                    out.splice(at..end, word);
                 }
                 _ if !pool.is_empty() => {
                     let other = &pool[self.below(pool.len())];
@@ -267,7 +270,6 @@ impl Mutator {
                 let other = &paths[self.below(paths.len())];
                 node(&tree, other).cloned().unwrap_or(Value::Null)
             };
-            let specials = special_values();
             let choice = self.below(6);
             let scale = [-1.0, 1e6, 1e-6, 0.0, 1.5][self.below(5)];
             if choice == 4 && !path.is_empty() {
@@ -278,7 +280,10 @@ impl Mutator {
                 continue;
             };
             match choice {
-                0..=2 => *target = specials[self.below(specials.len())].clone(),
+                0..=2 => {
+                    let i = self.below(self.values.len());
+                    *target = self.values[i].clone();
+                }
                 3 => *target = donor,
                 _ => match target {
                     Value::Number(n) => {

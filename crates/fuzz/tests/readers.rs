@@ -6,10 +6,13 @@
 use screwsplat_fuzz::{Target, run, targets};
 
 fn cases() -> u64 {
-    std::env::var("SCREWSPLAT_FUZZ_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1500)
+    match std::env::var("SCREWSPLAT_FUZZ_CASES") {
+        Err(_) => 1500,
+        Ok(s) => match s.parse() {
+            Ok(n) if n > 0 => n,
+            _ => panic!("SCREWSPLAT_FUZZ_CASES={s:?} is not a positive number of inputs"),
+        },
+    }
 }
 
 fn campaign(target: &dyn Target) {

@@ -13,6 +13,7 @@ use crate::step::{Posed, RenderStep, StepGrads};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, JointKind};
 use screwsplat_model::{JointAngles, Model, ReplicateOptions, ScrewPrimitive, Screws};
@@ -811,7 +812,6 @@ fn settle_after_prune(model: &mut Model, optimizer: &mut ModelOptimizer, joint_r
 pub fn first_non_finite_parameter(model: &Model) -> Option<&'static str> {
     let g = &model.gaussians;
     let bad = |v: &[f32]| {
-        use rayon::prelude::*;
         v.par_chunks(1 << 14)
             .any(|c| !c.iter().fold(true, |ok, x| ok & x.is_finite()))
     };
