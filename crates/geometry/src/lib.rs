@@ -26,6 +26,7 @@ pub mod error;
 pub mod marching_cubes;
 pub mod mesh;
 pub mod point;
+pub mod register;
 pub mod sample;
 pub mod tsdf;
 
@@ -34,5 +35,6 @@ pub use error::{GeometryError, Result};
 pub use marching_cubes::marching_cubes;
 pub use mesh::Mesh;
 pub use point::{Point3, bounds_of};
+pub use register::{Registration, register};
 pub use sample::sample_surface;
 pub use tsdf::{DepthView, MAX_VOXELS, Tsdf, TsdfGrid};

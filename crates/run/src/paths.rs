@@ -31,6 +31,8 @@ pub struct RunPaths {
     pub summary: PathBuf,
     /// The folder of the independent starts.
     pub starts: PathBuf,
+    /// The screws proposed before training.
+    pub proposals: PathBuf,
 }
 
 impl RunPaths {
@@ -48,6 +50,7 @@ impl RunPaths {
             metrics: run.join("metrics.json"),
             summary: run.join("summary.png"),
             starts: run.join("starts"),
+            proposals: run.join("proposals.json"),
         }
     }
 

@@ -140,6 +140,14 @@ pub struct TrainConfig {
     )]
     #[serde(default)]
     pub refit_steps: u64,
+    /// Before training, fit each configuration alone for a moment and put
+    /// screws for the parts that moved clear of where they were in another
+    /// configuration (a door swung far open, a lid seen closed and flat
+    /// open) in place of random ones; `false` starts from random screws
+    /// alone, as the official code.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
+    #[serde(default)]
+    pub propose_screws: bool,
     /// Training views per configuration on which a fold's loss is measured.
     #[arg(long, default_value_t = 12, help_heading = "Screws")]
     pub fold_views: usize,

@@ -184,18 +184,20 @@ impl<'a> Trainer<'a> {
     ) -> Result<Self, TrainError> {
         let seed = start_seed(config.seed, start);
         let k = dataset.configurations.len();
-        if k < 2 {
+        let (nr, np) = match config.spawn {
+            None => (config.revolute_screws, config.prismatic_screws),
+            Some(Spawn::Revolute) => (1, 0),
+            Some(Spawn::Prismatic) => (0, 1),
+        };
+        // Without screws the fit is plain splatting, of one configuration
+        // or more.
+        if k == 0 || (k < 2 && nr + np > 0) {
             return Err(TrainError::Dataset(format!(
                 "the dataset has {k} configuration(s): at least 2 are needed to see any motion"
             )));
         }
         let schedule = config.resolved();
         let sh_coeffs = ((config.sh_degree + 1) * (config.sh_degree + 1)) as usize;
-        let (nr, np) = match config.spawn {
-            None => (config.revolute_screws, config.prismatic_screws),
-            Some(Spawn::Revolute) => (1, 0),
-            Some(Spawn::Prismatic) => (0, 1),
-        };
         let mut model = Model::init(
             config.init_gaussians,
             config.init_extent,

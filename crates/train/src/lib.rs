@@ -14,6 +14,7 @@ pub mod grads;
 pub mod log;
 pub mod optimizer_state;
 pub mod profile;
+pub mod propose;
 pub mod report;
 pub mod retype;
 pub mod run;

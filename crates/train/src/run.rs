@@ -7,6 +7,7 @@ use crate::config::TrainConfig;
 use crate::fit::{StepInfo, TrainError, Trainer, phase};
 use crate::log::{TrainLog, plot_curves, read_log};
 use crate::profile::{Profile, Stage};
+use crate::propose::{Proposals, propose, seed_model};
 use crate::report::peak_memory_mib;
 use screwsplat_data::Dataset;
 use screwsplat_model::save_model;
@@ -172,6 +173,7 @@ fn run_starts<'a>(
     dataset: &'a Dataset,
     config: &TrainConfig,
     opts: &FitOptions,
+    proposals: &Proposals,
     phase_time: &mut PhaseTime,
     report_progress: &mut dyn FnMut(&StepInfo),
 ) -> Result<StartsOutcome<'a>, TrainError> {
@@ -205,6 +207,7 @@ fn run_starts<'a>(
             if let (Some(g), false) = (&opts.init, opts.resume) {
                 t.replace_gaussians(g.clone())?;
             }
+            seed_model(&mut t.model, &proposals.items);
             if p.log.exists() {
                 std::fs::remove_file(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
             }
@@ -318,6 +321,7 @@ pub fn fit(
             &p.log,
             &p.report,
             &p.model,
+            &p.proposals,
         ]
         .into_iter()
         .find(|f| f.exists())
@@ -355,8 +359,19 @@ pub fn fit(
         if !opts.resume && starts_dir.exists() {
             std::fs::remove_dir_all(&starts_dir).map_err(|e| TrainError::io(&starts_dir, e))?;
         }
+        if !opts.resume && p.proposals.exists() {
+            std::fs::remove_file(&p.proposals).map_err(|e| TrainError::io(&p.proposals, e))?;
+        }
+        let proposals = proposals_for(dataset, &config, &p)?;
         if n_starts > 1 {
-            match run_starts(dataset, &config, opts, &mut phase_time, progress)? {
+            match run_starts(
+                dataset,
+                &config,
+                opts,
+                &proposals,
+                &mut phase_time,
+                progress,
+            )? {
                 StartsOutcome::Stopped(rep) => return Ok(*rep),
                 StartsOutcome::Chosen {
                     trainer,
@@ -389,6 +404,7 @@ pub fn fit(
             }
         } else {
             init_gaussians(&mut t, opts)?;
+            seed_model(&mut t.model, &proposals.items);
         }
     }
     let mut log = TrainLog::open(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
@@ -540,6 +556,40 @@ fn lock_run(p: &RunPaths) -> Result<std::fs::File, TrainError> {
     f.rewind().map_err(|e| TrainError::io(&p.lock, e))?;
     writeln!(f, "{}", std::process::id()).map_err(|e| TrainError::io(&p.lock, e))?;
     Ok(f)
+}
+
+/// The screws proposed for the run: read from the run folder when an
+/// earlier, killed fit of it made them, made and written otherwise; none
+/// when `--propose-screws false`.
+fn proposals_for(
+    dataset: &Dataset,
+    config: &TrainConfig,
+    p: &RunPaths,
+) -> Result<Proposals, TrainError> {
+    if !config.propose_screws || config.spawn.is_some() {
+        return Ok(Proposals::default());
+    }
+    if p.proposals.exists() {
+        let text =
+            std::fs::read_to_string(&p.proposals).map_err(|e| TrainError::io(&p.proposals, e))?;
+        let got: Proposals =
+            serde_json::from_str(&text).map_err(|e| TrainError::io(&p.proposals, e))?;
+        let k = dataset.configurations.len();
+        if let Some(bad) = got.items.iter().find(|q| q.values.len() != k) {
+            return Err(TrainError::io(
+                &p.proposals,
+                format!(
+                    "a proposal has {} values for {k} configurations",
+                    bad.values.len()
+                ),
+            ));
+        }
+        return Ok(got);
+    }
+    let made = propose(dataset, config)?;
+    let json = serde_json::to_vec_pretty(&made).map_err(|e| TrainError::io(&p.proposals, e))?;
+    write_atomic(&p.proposals, &json)?;
+    Ok(made)
 }
 
 /// A fresh single start begins from the given Gaussians, if any.
