@@ -505,6 +505,29 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
             chosen + 1
         );
     }
+    let proposals = &rep.extra["proposals"];
+    if let Some(items) = proposals["items"].as_array() {
+        let seconds = proposals["seconds"].as_f64().unwrap_or(f64::NAN);
+        if items.is_empty() {
+            let note = proposals["note"].as_str().unwrap_or("");
+            println!("screws proposed before training ({seconds:.0} s): none ({note})");
+        } else {
+            let list: Vec<String> = items
+                .iter()
+                .map(|q| {
+                    format!(
+                        "{} (score {:.2})",
+                        q["kind"].as_str().unwrap_or("?"),
+                        q["score"].as_f64().unwrap_or(f64::NAN)
+                    )
+                })
+                .collect();
+            println!(
+                "screws proposed before training ({seconds:.0} s): {}",
+                list.join(", ")
+            );
+        }
+    }
     let applied = rep.extra["folds"]["applied"].as_array();
     let folds = applied.map_or(0, |f| f.len());
     let refitted = applied.map_or(0, |f| {

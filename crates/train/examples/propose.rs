@@ -1,6 +1,6 @@
-//! Prints the screws proposed from a dataset's silhouettes beside its
+//! Prints the screws proposed from a dataset's configurations beside its
 //! ground truth: `cargo run --release -p screwsplat-train --example propose
-//! -- DATASET [VARIANT [FRONT_DEG]]`.
+//! -- DATASET [VARIANT [FRONT_DEG]]` (`PROPOSE_SEED=N` fits with seed N).
 
 use screwsplat_data::{Variant, read_dataset};
 use std::time::Instant;
@@ -36,7 +36,13 @@ fn main() {
         };
     }
     let t = Instant::now();
-    let cfg = screwsplat_train::TrainConfig::default();
+    let mut cfg = screwsplat_train::TrainConfig::default();
+    if let Some(seed) = std::env::var("PROPOSE_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        cfg.seed = seed;
+    }
     let p = match screwsplat_train::propose::propose(&ds, &cfg) {
         Ok(p) => p,
         Err(e) => {

@@ -28,9 +28,14 @@
 //! 5. proposals scoring at least [`MIN_SCORE`] are kept best first, at
 //!    most [`MAX_PER_KIND`] of each kind, dropping near duplicates.
 //!
-//! A flat part fits four alignments equally (one per symmetry of its box):
-//! the score tells the hinge from the turn that keeps the lid's top face
-//! up, and every alignment that scores well enough is proposed.
+//! A flat part fits four alignments about equally (one per symmetry of its
+//! box): a lid seen closed and flat open is mapped onto itself by its
+//! hinge, by a half turn about the vertical and by a slide, and only the
+//! colours of its faces tell them apart. The shapes' score does not see
+//! colour, so every alignment that scores at least [`MIN_SCORE`] is kept
+//! as an alternative, each start of the fit gets another one
+//! ([`for_start`]), and the comparison of the starts' training losses,
+//! which does see colour, decides.
 //!
 //! Training then starts with these screws in place of the first random
 //! ones of their kind ([`seed_model`]), with the same confidence as the
@@ -65,7 +70,7 @@ pub const MIN_SLIDE_VOXELS: f64 = 4.0;
 /// Proposals kept per kind.
 pub const MAX_PER_KIND: usize = 3;
 /// Smallest mean score ([`Proposal::score`]) for a proposal to be kept.
-pub const MIN_SCORE: f64 = 0.5;
+pub const MIN_SCORE: f64 = 0.3;
 /// Points a piece is thinned to before registration and scoring.
 const MAX_POINTS: usize = 1500;
 
@@ -92,6 +97,11 @@ pub struct Proposal {
     pub pair: [usize; 2],
     /// Registration residual in voxels.
     pub rms_voxels: f64,
+    /// Proposals with the same group come from one registration of one
+    /// pair of pieces: alternative explanations of one part's motion (the
+    /// symmetries of a flat part), of which a start gets one.
+    #[serde(default)]
+    pub group: usize,
 }
 
 impl Proposal {
@@ -243,6 +253,7 @@ pub fn propose_from_clouds(
         .collect();
     let targets: Vec<Target> = (0..k).map(|c| Target::new(&hulls, c, &common)).collect();
     let mut found = Vec::new();
+    let mut group = 0;
     for a in 0..k {
         for b in a + 1..k {
             let only_a = minus(&hulls.occupied[a], &near[b]);
@@ -261,14 +272,16 @@ pub fn propose_from_clouds(
                     let Ok(regs) = register(&src, &dst) else {
                         continue;
                     };
+                    group += 1;
                     for r in regs {
                         let rms = r.rms / voxel;
                         if rms > MAX_RMS_VOXELS {
                             continue;
                         }
-                        if let Some(p) =
+                        if let Some(mut p) =
                             candidate(&r.motion, &src, voxel, pair, rms, &targets, min_score)
                         {
+                            p.group = group;
                             found.push(p);
                         }
                     }
@@ -519,7 +532,7 @@ fn candidate(
             .iter()
             .map(|p| (*p - centre).length())
             .fold(0.0, f64::max);
-        if along.abs() > (2.0 * voxel).max(0.1 * extent) {
+        if along.abs() > (3.0 * voxel).max(0.25 * extent) {
             return None;
         }
         let tp = t - axis * along;
@@ -562,6 +575,7 @@ fn candidate(
         score,
         pair,
         rms_voxels,
+        group: 0,
     })
 }
 
@@ -646,6 +660,24 @@ fn keep_best(mut found: Vec<Proposal>, voxel: f64) -> Vec<Proposal> {
             out.push(p);
         }
     }
+    out
+}
+
+/// The proposals start `start` gets: every proposal that is the only one
+/// of its group, and of each group of alternatives the one at `start`
+/// (cycling), best first within the group. So each of several starts tries
+/// another explanation of a part's motion, and comparing the starts'
+/// training losses, which see the images' colours, decides between them.
+pub fn for_start(proposals: &[Proposal], start: u64) -> Vec<Proposal> {
+    let mut groups: Vec<usize> = proposals.iter().map(|p| p.group).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    let mut out = Vec::new();
+    for g in groups {
+        let alts: Vec<&Proposal> = proposals.iter().filter(|p| p.group == g).collect();
+        out.push(alts[(start % alts.len() as u64) as usize].clone());
+    }
+    out.sort_by(|a, b| b.score.total_cmp(&a.score));
     out
 }
 
@@ -757,6 +789,26 @@ mod tests {
     }
 
     #[test]
+    fn each_start_gets_one_alternative_of_each_group() {
+        let p = |group, score| Proposal {
+            kind: JointKind::Revolute,
+            axis: [0.0, 0.0, 1.0],
+            point: [0.0; 3],
+            values: vec![0.0, 1.0],
+            score,
+            pair: [0, 1],
+            rms_voxels: 1.0,
+            group,
+        };
+        let all = [p(1, 0.9), p(1, 0.5), p(2, 0.7), p(1, 0.4)];
+        let scores = |s: u64| -> Vec<f64> { for_start(&all, s).iter().map(|q| q.score).collect() };
+        assert_eq!(scores(0), vec![0.9, 0.7]);
+        assert_eq!(scores(1), vec![0.7, 0.5]);
+        assert_eq!(scores(2), vec![0.7, 0.4]);
+        assert_eq!(scores(3), vec![0.9, 0.7]);
+    }
+
+    #[test]
     fn seeding_puts_each_proposal_in_a_screw_of_its_kind() {
         let mut m = Model::init(10, 0.5, 2, 1, 3, 1, 0);
         let prop = |kind| Proposal {
@@ -767,6 +819,7 @@ mod tests {
             score: 1.0,
             pair: [0, 1],
             rms_voxels: 1.0,
+            group: 1,
         };
         let taken = seed_model(
             &mut m,

@@ -7,7 +7,7 @@ use crate::config::TrainConfig;
 use crate::fit::{StepInfo, TrainError, Trainer, phase};
 use crate::log::{TrainLog, plot_curves, read_log};
 use crate::profile::{Profile, Stage};
-use crate::propose::{Proposals, propose, seed_model};
+use crate::propose::{Proposals, for_start, propose, seed_model};
 use crate::report::peak_memory_mib;
 use screwsplat_data::Dataset;
 use screwsplat_model::save_model;
@@ -207,7 +207,7 @@ fn run_starts<'a>(
             if let (Some(g), false) = (&opts.init, opts.resume) {
                 t.replace_gaussians(g.clone())?;
             }
-            seed_model(&mut t.model, &proposals.items);
+            seed_model(&mut t.model, &for_start(&proposals.items, i));
             if p.log.exists() {
                 std::fs::remove_file(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
             }
@@ -404,7 +404,7 @@ pub fn fit(
             }
         } else {
             init_gaussians(&mut t, opts)?;
-            seed_model(&mut t.model, &proposals.items);
+            seed_model(&mut t.model, &for_start(&proposals.items, 0));
         }
     }
     let mut log = TrainLog::open(&p.log).map_err(|e| TrainError::io(&p.log, e))?;
@@ -446,7 +446,7 @@ pub fn fit(
     });
     save_model(&p.model, &t.model, &extra).map_err(|e| TrainError::io(&p.model, e))?;
     let (train_psnr, blank_psnr) = training_psnr(&t)?;
-    let rep = report(
+    let mut rep = report(
         &t,
         opts,
         seconds,
@@ -455,6 +455,15 @@ pub fn fit(
         train_psnr,
         choice,
     );
+    if p.proposals.exists() {
+        let text =
+            std::fs::read_to_string(&p.proposals).map_err(|e| TrainError::io(&p.proposals, e))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| TrainError::io(&p.proposals, e))?;
+        if let Some(m) = rep.extra.as_object_mut() {
+            m.insert("proposals".into(), v);
+        }
+    }
     let json = serde_json::to_vec_pretty(&rep).map_err(|e| TrainError::io(&p.report, e))?;
     write_atomic(&p.report, &json)?;
     if let Ok(records) = read_log(&p.log) {

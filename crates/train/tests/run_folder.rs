@@ -227,3 +227,24 @@ fn a_resume_with_other_images_or_other_settings_is_refused() {
     let rep = fit(&ds, &o, &mut |_| {}).unwrap();
     assert_eq!(rep.iterations, 40);
 }
+
+#[test]
+fn the_proposals_are_made_once_kept_in_the_folder_and_reported() {
+    let ds = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    fit(&ds, &opts(dir.path(), false, Some(20)), &mut |_| {}).unwrap();
+    let path = dir.path().join("proposals.json");
+    let made: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    // A fifth of the 60-step fit for each configuration's static fit.
+    assert_eq!(made["splat_steps"], 12);
+    // A resumed fit reads what the killed one made instead of making it
+    // again, and the report carries it.
+    let mut edited = made.clone();
+    edited["note"] = "kept from the first fit".into();
+    std::fs::write(&path, serde_json::to_vec(&edited).unwrap()).unwrap();
+    let rep = fit(&ds, &opts(dir.path(), true, None), &mut |_| {}).unwrap();
+    assert_eq!(rep.extra["proposals"]["note"], "kept from the first fit");
+    // A fresh fit into the folder makes them again.
+    let rep = fit(&ds, &opts(dir.path(), false, None), &mut |_| {}).unwrap();
+    assert_eq!(rep.extra["proposals"]["note"], made["note"]);
+}
