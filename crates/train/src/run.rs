@@ -584,14 +584,28 @@ fn proposals_for(
         let got: Proposals =
             serde_json::from_str(&text).map_err(|e| TrainError::io(&p.proposals, e))?;
         let k = dataset.configurations.len();
-        if let Some(bad) = got.items.iter().find(|q| q.values.len() != k) {
-            return Err(TrainError::io(
-                &p.proposals,
-                format!(
-                    "a proposal has {} values for {k} configurations",
-                    bad.values.len()
-                ),
-            ));
+        for (i, q) in got.items.iter().enumerate() {
+            let problem = if q.values.len() != k {
+                Some(format!("{} values for {k} configurations", q.values.len()))
+            } else if !q
+                .axis
+                .iter()
+                .chain(&q.point)
+                .chain(&q.values)
+                .all(|v| v.is_finite())
+            {
+                Some("a value that is not a finite number".to_string())
+            } else if glam::DVec3::from_array(q.axis).length() < 1e-9 {
+                Some("a zero axis".to_string())
+            } else {
+                None
+            };
+            if let Some(problem) = problem {
+                return Err(TrainError::io(
+                    &p.proposals,
+                    format!("proposal {i} has {problem}"),
+                ));
+            }
         }
         return Ok(got);
     }

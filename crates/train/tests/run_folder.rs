@@ -244,6 +244,31 @@ fn the_proposals_are_made_once_kept_in_the_folder_and_reported() {
     std::fs::write(&path, serde_json::to_vec(&edited).unwrap()).unwrap();
     let rep = fit(&ds, &opts(dir.path(), true, None), &mut |_| {}).unwrap();
     assert_eq!(rep.extra["proposals"]["note"], "kept from the first fit");
+    // A damaged file is refused by a fit that needs it, naming it.
+    let mut bad = made.clone();
+    bad["items"] = serde_json::json!([{
+        "kind": "revolute", "axis": [0.0, 0.0, 0.0], "point": [0.0, 0.0, 0.0],
+        "values": [0.0, 1.0], "score": 1.0, "pair": [0, 1], "rms_voxels": 1.0
+    }]);
+    let run3 = tempfile::tempdir().unwrap();
+    std::fs::write(
+        run3.path().join("proposals.json"),
+        serde_json::to_vec(&bad).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        run3.path().join("config.json"),
+        serde_json::to_vec(&tiny::config()).unwrap(),
+    )
+    .unwrap();
+    let err = fit(&ds, &opts(run3.path(), true, None), &mut |_| {})
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("proposals.json") && err.contains("zero axis"),
+        "{err}"
+    );
     // A fresh fit into the folder makes them again.
     let rep = fit(&ds, &opts(dir.path(), false, None), &mut |_| {}).unwrap();
     assert_eq!(rep.extra["proposals"]["note"], made["note"]);
