@@ -439,10 +439,13 @@ fn fit_dataset(
     } else {
         let pb = ProgressBar::new(total);
         pb.set_style(
-            ProgressStyle::with_template("fit [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}")
-                .expect("valid template")
-                .progress_chars("=> "),
+            ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} {per_sec} eta {eta} {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
         );
+        pb.set_prefix("fit");
         pb
     };
     let opts = FitOptions {
@@ -455,10 +458,27 @@ fn fit_dataset(
         init,
         given,
     };
+    let mut proposing = false;
     let rep = screwsplat_train::fit(ds, &opts, &mut |s| {
+        if proposing != s.proposing.is_some() {
+            // The static fits and the fit itself count their own steps.
+            proposing = s.proposing.is_some();
+            pb.set_prefix(if proposing { "propose" } else { "fit" });
+            pb.reset();
+        }
         pb.set_length(s.fit_total);
         pb.set_position(s.fit_done);
-        if s.step % 10 == 0 {
+        if let Some((i, k)) = s.proposing {
+            if s.step % 10 == 0 {
+                pb.set_message(format!(
+                    "configuration {}/{k} alone: loss {:.4} psnr {:.1} G {}",
+                    i + 1,
+                    s.loss,
+                    s.psnr,
+                    s.gaussians
+                ));
+            }
+        } else if s.step % 10 == 0 {
             let start = s
                 .start
                 .map(|(i, n)| format!("start {}/{n} ", i + 1))

@@ -1,6 +1,9 @@
 //! Prints the screws proposed from a dataset's configurations beside its
 //! ground truth: `cargo run --release -p screwsplat-train --example propose
-//! -- DATASET [VARIANT [FRONT_DEG]]` (`PROPOSE_SEED=N` fits with seed N).
+//! -- DATASET [VARIANT [FRONT_DEG]]` (`PROPOSE_SEED=N` fits with seed N,
+//! `PROPOSE_STEPS=N` fits each configuration for N steps, `PROPOSE_CACHE=FILE`
+//! keeps the fitted clouds there and reads them from there when it exists,
+//! `PROPOSE_MIN_SCORE=S` lists proposals scoring at least S).
 
 use screwsplat_data::{Variant, read_dataset};
 use std::time::Instant;
@@ -43,13 +46,58 @@ fn main() {
     {
         cfg.seed = seed;
     }
-    let p = match screwsplat_train::propose::propose(&ds, &cfg) {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("error: {e}");
-            std::process::exit(1);
-        }
+    use screwsplat_train::propose::{MIN_SCORE, SPLAT_STEPS, propose_from_clouds, surface_clouds};
+    let steps = std::env::var("PROPOSE_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(SPLAT_STEPS);
+    // The static fits take most of the time: PROPOSE_CACHE=FILE keeps their
+    // clouds, so that the proposals from them can be tried again at once.
+    let cache = std::env::var_os("PROPOSE_CACHE").map(std::path::PathBuf::from);
+    type Clouds = Vec<Vec<([f64; 3], f64)>>;
+    // The file holds one dataset's clouds for one seed and step count: it is
+    // the caller's to keep apart.
+    let cached: Option<Clouds> = match cache.as_ref().filter(|f| f.exists()) {
+        None => None,
+        Some(f) => match std::fs::read(f)
+            .map_err(|e| e.to_string())
+            .and_then(|b| serde_json::from_slice(&b).map_err(|e| e.to_string()))
+        {
+            Ok(c) => Some(c),
+            Err(e) => {
+                eprintln!("error: {}: {e}", f.display());
+                std::process::exit(1);
+            }
+        },
     };
+    let clouds = match cached {
+        Some(c) => c
+            .into_iter()
+            .map(|v| v.into_iter().map(|(p, s)| (p.into(), s)).collect())
+            .collect(),
+        None => match surface_clouds(&ds, &cfg, steps, &mut |_| {}) {
+            Ok(c) => {
+                if let Some(f) = &cache {
+                    let plain: Clouds = c
+                        .iter()
+                        .map(|v| v.iter().map(|(p, s)| (p.to_array(), *s)).collect())
+                        .collect();
+                    std::fs::write(f, serde_json::to_vec(&plain).expect("plain numbers"))
+                        .unwrap_or_else(|e| eprintln!("warning: {}: {e}", f.display()));
+                }
+                c
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                std::process::exit(1);
+            }
+        },
+    };
+    let min_score = std::env::var("PROPOSE_MIN_SCORE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(MIN_SCORE);
+    let p = propose_from_clouds(&clouds, cfg.init_extent as f64, min_score);
     println!(
         "{:.2} s, voxel {:.4}, {}",
         t.elapsed().as_secs_f64(),

@@ -92,6 +92,10 @@ pub struct StepInfo {
     /// The start being trained and the number of starts, while they are
     /// trained apart.
     pub start: Option<(u64, u64)>,
+    /// The configuration fitted alone and the number of configurations,
+    /// while screws are proposed before training; `step`, `total`,
+    /// `fit_done` and `fit_total` then count the static fits' steps.
+    pub proposing: Option<(usize, usize)>,
     /// Loss of the step.
     pub loss: f32,
     /// PSNR of the step's render (dB).

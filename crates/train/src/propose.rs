@@ -24,7 +24,7 @@
 //! 4. the screw's value in every configuration is searched, the piece
 //!    moved along it, for the value that puts the piece on that
 //!    configuration's surface while covering what that surface holds
-//!    beyond the part common to all configurations;
+//!    away from the surface of the piece's own configuration;
 //! 5. proposals scoring at least [`MIN_SCORE`] are kept best first, at
 //!    most [`MAX_PER_KIND`] of each kind, dropping near duplicates.
 //!
@@ -43,7 +43,7 @@
 //! proposal costs no more than a random screw.
 
 use crate::config::{Schedule, TrainConfig};
-use crate::fit::{TrainError, Trainer};
+use crate::fit::{StepInfo, TrainError, Trainer};
 use glam::DVec3;
 use rayon::prelude::*;
 use screwsplat_data::Dataset;
@@ -70,7 +70,16 @@ pub const MIN_SLIDE_VOXELS: f64 = 4.0;
 /// Proposals kept per kind.
 pub const MAX_PER_KIND: usize = 3;
 /// Smallest mean score ([`Proposal::score`]) for a proposal to be kept.
-pub const MIN_SCORE: f64 = 0.3;
+/// The best of what the built-in dresser-6 and storage-3, where no part
+/// moves clear, offer scores 0.18 and 0.15; the door of a textured
+/// cabinet swung to 170 degrees (Blender), 0.27 to 0.36.
+pub const MIN_SCORE: f64 = 0.25;
+/// Smallest share of a moved piece on a configuration's surface for the
+/// value to count at all. At the right value 90-97 % of a part's piece
+/// lands on the surface of short static fits; the wrong values that won
+/// with half as the bar (a door swung into a cabinet's dim inside, where
+/// its static fit left scattered Gaussians) put 53-59 % there.
+pub const MIN_ON_SURFACE: f64 = 0.75;
 /// Points a piece is thinned to before registration and scoring.
 const MAX_POINTS: usize = 1500;
 
@@ -89,8 +98,8 @@ pub struct Proposal {
     pub values: Vec<f64>,
     /// Mean score over the configurations other than the piece's own: the
     /// share of the moved piece on each configuration's surface times the
-    /// share of what that surface holds beyond the common part which the
-    /// piece covers.
+    /// share of what that surface holds away from the surface of the
+    /// piece's own configuration which the piece covers.
     pub score: f64,
     /// The configuration of the piece whose points were moved (value 0
     /// there) and the one whose piece it was registered onto.
@@ -146,18 +155,51 @@ pub const SURFACE_OPACITY: f32 = 0.1;
 
 /// Proposals for `dataset`, each configuration fitted alone as plain
 /// Gaussian splatting with the settings of `config` (its seed, Gaussians
-/// and starting box) for [`SPLAT_STEPS`] steps.
-pub fn propose(dataset: &Dataset, config: &TrainConfig) -> Result<Proposals, TrainError> {
+/// and starting box) for [`SPLAT_STEPS`] steps; `progress` hears of every
+/// step of those fits.
+pub fn propose(
+    dataset: &Dataset,
+    config: &TrainConfig,
+    progress: &mut dyn FnMut(&StepInfo),
+) -> Result<Proposals, TrainError> {
     let started = std::time::Instant::now();
     let steps = splat_steps(config);
-    let mut clouds = Vec::with_capacity(dataset.configurations.len());
-    for c in &dataset.configurations {
-        clouds.push(splat_cloud(dataset, c, config, steps)?);
-    }
+    let clouds = surface_clouds(dataset, config, steps, progress)?;
     let mut p = propose_from_clouds(&clouds, config.init_extent as f64, MIN_SCORE);
     p.splat_steps = steps;
     p.seconds = started.elapsed().as_secs_f64();
     Ok(p)
+}
+
+/// One surface cloud per configuration (centre and largest scale of each
+/// Gaussian with opacity of at least [`SURFACE_OPACITY`]), from a static
+/// fit of `steps` steps of that configuration alone.
+pub fn surface_clouds(
+    dataset: &Dataset,
+    config: &TrainConfig,
+    steps: u64,
+    progress: &mut dyn FnMut(&StepInfo),
+) -> Result<Vec<Vec<(DVec3, f64)>>, TrainError> {
+    let k = dataset.configurations.len();
+    let mut clouds = Vec::with_capacity(k);
+    for (i, c) in dataset.configurations.iter().enumerate() {
+        let mut report = |t: &Trainer<'_>, loss: f32, psnr: f32| {
+            progress(&StepInfo {
+                step: t.step,
+                total: steps,
+                fit_done: i as u64 * steps + t.step,
+                fit_total: k as u64 * steps,
+                start: None,
+                proposing: Some((i, k)),
+                loss,
+                psnr,
+                gaussians: t.model.gaussians.len(),
+                confident: String::new(),
+            })
+        };
+        clouds.push(splat_cloud(dataset, c, config, steps, &mut report)?);
+    }
+    Ok(clouds)
 }
 
 /// [`SPLAT_STEPS`], or a fifth of a shorter fit.
@@ -172,6 +214,7 @@ fn splat_cloud(
     c: &screwsplat_data::Configuration,
     config: &TrainConfig,
     steps: u64,
+    report: &mut dyn FnMut(&Trainer<'_>, f32, f32),
 ) -> Result<Vec<(DVec3, f64)>, TrainError> {
     let one = Dataset {
         source: dataset.source.clone(),
@@ -206,7 +249,8 @@ fn splat_cloud(
         select_at: u64::MAX / 2,
     };
     for _ in 0..steps {
-        t.step_once()?;
+        let (loss, psnr) = t.step_once()?;
+        report(&t, loss, psnr);
     }
     let g = &t.model.gaussians;
     let cloud: Vec<(DVec3, f64)> = (0..g.len())
@@ -248,13 +292,18 @@ pub fn propose_from_clouds(
         .iter()
         .map(|h| grow(&hulls.grid, &grow(&hulls.grid, h)))
         .collect();
-    let common: Vec<bool> = (0..hulls.grid.len())
-        .map(|i| near.iter().all(|h| h[i]))
-        .collect();
-    let targets: Vec<Target> = (0..k).map(|c| Target::new(&hulls, c, &common)).collect();
+    // A piece cut from configuration `a` is to cover, in another
+    // configuration, what lies away from `a`'s surface. Measured against
+    // what is common to every configuration instead, the inside of a
+    // cabinet that all but the closed configuration show would count as
+    // motion for a piece cut from an open one, and the door would cover
+    // only a small share of it.
+    let targets_of =
+        |a: usize| -> Vec<Target> { (0..k).map(|c| Target::new(&hulls, c, &near[a])).collect() };
     let mut found = Vec::new();
     let mut group = 0;
     for a in 0..k {
+        let targets = targets_of(a);
         for b in a + 1..k {
             let only_a = minus(&hulls.occupied[a], &near[b]);
             let only_b = minus(&hulls.occupied[b], &near[a]);
@@ -460,22 +509,26 @@ fn thin(p: &[DVec3]) -> Vec<DVec3> {
 }
 
 /// One configuration's surface (grown by a voxel) and what it holds
-/// beyond the voxels near every configuration's surface.
+/// away from the surface of the configuration a piece was cut from.
 struct Target {
     grid: TsdfGrid,
     grown: Vec<bool>,
-    beyond_common: Vec<DVec3>,
+    beyond_source: Vec<DVec3>,
 }
 
 impl Target {
-    fn new(h: &Hulls, c: usize, common: &[bool]) -> Self {
+    /// Configuration `c` as seen from a piece whose configuration's surface,
+    /// grown twice, is `source_near`.
+    fn new(h: &Hulls, c: usize, source_near: &[bool]) -> Self {
         let grid = h.grid;
         let occ = &h.occupied[c];
-        let beyond: Vec<usize> = (0..occ.len()).filter(|&i| occ[i] && !common[i]).collect();
+        let beyond: Vec<usize> = (0..occ.len())
+            .filter(|&i| occ[i] && !source_near[i])
+            .collect();
         Self {
             grid,
             grown: grow(&grid, occ),
-            beyond_common: thin(&points(&grid, &beyond)),
+            beyond_source: thin(&points(&grid, &beyond)),
         }
     }
 
@@ -491,17 +544,18 @@ impl Target {
 
     /// How well a piece moved by a motion explains a configuration: the
     /// share of its moved points on the configuration's (grown) surface
-    /// times the share of what that surface holds beyond the common part
-    /// that lies within 1.5 voxels of a moved point (0 when under half the
-    /// piece is on the surface). A door swung into the cabinet is on no
-    /// surface; swung out where the door is seen, it covers the door.
+    /// times the share of what that surface holds away from the piece's
+    /// own configuration that lies within 1.5 voxels of a moved point; 0
+    /// when under [`MIN_ON_SURFACE`] of the piece is on the surface. A door
+    /// swung into the cabinet is on no surface; swung out where the door
+    /// is seen, it covers the door.
     fn score(&self, piece: &[DVec3], m: &Rigid) -> f64 {
         let moved: Vec<DVec3> = piece.iter().map(|p| m.transform_point(*p)).collect();
         let on = moved.iter().filter(|p| self.holds(**p)).count() as f64 / moved.len() as f64;
-        if on < 0.5 || self.beyond_common.is_empty() {
+        if on < MIN_ON_SURFACE || self.beyond_source.is_empty() {
             return 0.0;
         }
-        let Ok(d2) = nearest_squared(&self.beyond_common, &moved) else {
+        let Ok(d2) = nearest_squared(&self.beyond_source, &moved) else {
             return 0.0;
         };
         let r2 = (1.5 * self.grid.voxel_size()).powi(2);
@@ -779,6 +833,76 @@ mod tests {
             "turn {} degrees",
             turn.to_degrees()
         );
+    }
+
+    /// A cabinet open at the front (y = 0) with a 2 cm door hinged on its
+    /// left front edge, turned by `angle` about +z; what it holds (three
+    /// boxes) is seen only when `inside_seen`.
+    fn cabinet(seed: u64, angle: f64, inside_seen: bool) -> Vec<(DVec3, f64)> {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut pts = Vec::new();
+        let mut slab =
+            |rng: &mut rand_chacha::ChaCha8Rng, lo: [f64; 3], hi: [f64; 3], n, m: &Rigid| {
+                let (lo, hi) = (DVec3::from_array(lo), DVec3::from_array(hi));
+                let at = m.compose(&Rigid::from_translation(lo));
+                pts.extend(box_surface(rng, hi - lo, n, &at));
+            };
+        let id = Rigid::IDENTITY;
+        for (lo, hi) in [
+            ([0.0, 0.0, 0.0], [0.01, 0.3, 0.4]),
+            ([0.29, 0.0, 0.0], [0.3, 0.3, 0.4]),
+            ([0.0, 0.0, 0.0], [0.3, 0.3, 0.01]),
+            ([0.0, 0.0, 0.39], [0.3, 0.3, 0.4]),
+            ([0.0, 0.29, 0.0], [0.3, 0.3, 0.4]),
+        ] {
+            slab(&mut rng, lo, hi, 2500, &id);
+        }
+        if inside_seen {
+            for z in [0.04, 0.16, 0.28] {
+                slab(&mut rng, [0.04, 0.05, z], [0.26, 0.25, z + 0.08], 3000, &id);
+            }
+        }
+        let hinge = Rigid::rotation_about(DVec3::Z, DVec3::ZERO, angle);
+        slab(&mut rng, [0.0, -0.02, 0.0], [0.3, 0.0, 0.4], 4000, &hinge);
+        pts
+    }
+
+    #[test]
+    fn a_door_swung_to_165_degrees_gets_its_values_where_the_inside_shows() {
+        let angles: Vec<f64> = [0.0f64, -40.0, -80.0, -120.0, -165.0]
+            .iter()
+            .map(|a| a.to_radians())
+            .collect();
+        let clouds: Vec<_> = angles
+            .iter()
+            .enumerate()
+            .map(|(i, a)| cabinet(i as u64, *a, i > 0))
+            .collect();
+        let p = propose_from_clouds(&clouds, 0.5, MIN_SCORE);
+        let hinge = p
+            .items
+            .iter()
+            .find(|q| q.kind == JointKind::Revolute)
+            .unwrap_or_else(|| panic!("no revolute proposal: {p:?}"));
+        // The door explains all that moved: the inside, which every open
+        // configuration shows, is not its to cover (scored against what
+        // all five configurations have in common, the hinge got 0.55).
+        assert!(hinge.score > 0.8, "{p:?}");
+        let axis = DVec3::from_array(hinge.axis);
+        let err = axis.dot(DVec3::Z).abs().clamp(0.0, 1.0).acos().to_degrees();
+        assert!(err < 3.0, "axis {axis} is {err} degrees off");
+        let sign = axis.dot(DVec3::Z).signum();
+        let [a, _] = hinge.pair;
+        for (k, truth) in angles.iter().enumerate() {
+            let got = (hinge.values[k] - hinge.values[a]) * sign;
+            let want = truth - angles[a];
+            assert!(
+                (got - want).abs() < 5f64.to_radians(),
+                "configuration {k}: {} degrees for {} ({p:?})",
+                got.to_degrees(),
+                want.to_degrees()
+            );
+        }
     }
 
     #[test]

@@ -119,6 +119,7 @@ fn train_to(
             fit_done: progress.offset + t.step,
             fit_total: progress.total,
             start: progress.start,
+            proposing: None,
             loss,
             psnr,
             gaussians: t.model.gaussians.len(),
@@ -362,7 +363,7 @@ pub fn fit(
         if !opts.resume && p.proposals.exists() {
             std::fs::remove_file(&p.proposals).map_err(|e| TrainError::io(&p.proposals, e))?;
         }
-        let proposals = proposals_for(dataset, &config, &p)?;
+        let proposals = proposals_for(dataset, &config, &p, progress)?;
         if n_starts > 1 {
             match run_starts(
                 dataset,
@@ -574,6 +575,7 @@ fn proposals_for(
     dataset: &Dataset,
     config: &TrainConfig,
     p: &RunPaths,
+    progress: &mut dyn FnMut(&StepInfo),
 ) -> Result<Proposals, TrainError> {
     if !config.propose_screws || config.spawn.is_some() {
         return Ok(Proposals::default());
@@ -609,7 +611,7 @@ fn proposals_for(
         }
         return Ok(got);
     }
-    let made = propose(dataset, config)?;
+    let made = propose(dataset, config, progress)?;
     let json = serde_json::to_vec_pretty(&made).map_err(|e| TrainError::io(&p.proposals, e))?;
     write_atomic(&p.proposals, &json)?;
     Ok(made)

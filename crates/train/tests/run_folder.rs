@@ -232,11 +232,24 @@ fn a_resume_with_other_images_or_other_settings_is_refused() {
 fn the_proposals_are_made_once_kept_in_the_folder_and_reported() {
     let ds = tiny();
     let dir = tempfile::tempdir().unwrap();
-    fit(&ds, &opts(dir.path(), false, Some(20)), &mut |_| {}).unwrap();
+    let mut heard = Vec::new();
+    fit(&ds, &opts(dir.path(), false, Some(20)), &mut |s| {
+        heard.push((s.proposing, s.fit_done, s.fit_total))
+    })
+    .unwrap();
     let path = dir.path().join("proposals.json");
     let made: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     // A fifth of the 60-step fit for each configuration's static fit.
     assert_eq!(made["splat_steps"], 12);
+    // Progress tells of every step of both static fits, counted over the
+    // two, before the first training step.
+    let static_fits: Vec<_> = heard.iter().take_while(|h| h.0.is_some()).collect();
+    assert_eq!(static_fits.len(), 24);
+    for (n, h) in static_fits.iter().enumerate() {
+        assert_eq!(**h, (Some((n / 12, 2)), n as u64 + 1, 24));
+    }
+    assert!(heard[24..].iter().all(|h| h.0.is_none()));
+    assert_eq!(heard.len(), 24 + 20);
     // A resumed fit reads what the killed one made instead of making it
     // again, and the report carries it.
     let mut edited = made.clone();
