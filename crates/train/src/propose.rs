@@ -77,8 +77,8 @@ pub const MIN_SCORE: f64 = 0.25;
 /// Smallest share of a moved piece on a configuration's surface for the
 /// value to count at all. At the right value 90-97 % of a part's piece
 /// lands on the surface of short static fits; the wrong values that won
-/// with half as the bar (a door swung into a cabinet's dim inside, where
-/// its static fit left scattered Gaussians) put 53-59 % there.
+/// with half as the bar (a door swung into its cabinet) put 53-59 %
+/// there.
 pub const MIN_ON_SURFACE: f64 = 0.75;
 /// Points a piece is thinned to before registration and scoring.
 const MAX_POINTS: usize = 1500;
