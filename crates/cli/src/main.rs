@@ -468,24 +468,21 @@ fn fit_dataset(
         }
         pb.set_length(s.fit_total);
         pb.set_position(s.fit_done);
-        if let Some((i, k)) = s.proposing {
-            if s.step % 10 == 0 {
-                pb.set_message(format!(
-                    "configuration {}/{k} alone: loss {:.4} psnr {:.1} G {}",
-                    i + 1,
-                    s.loss,
-                    s.psnr,
-                    s.gaussians
-                ));
-            }
-        } else if s.step % 10 == 0 {
-            let start = s
-                .start
-                .map(|(i, n)| format!("start {}/{n} ", i + 1))
-                .unwrap_or_default();
+        if s.step % 10 == 0 {
+            let (what, screws) = match (s.proposing, s.start) {
+                (Some((i, k)), _) => (
+                    format!("configuration {}/{k} alone: ", i + 1),
+                    String::new(),
+                ),
+                (None, Some((i, n))) => (
+                    format!("start {}/{n} ", i + 1),
+                    format!(" screws [{}]", s.confident),
+                ),
+                (None, None) => (String::new(), format!(" screws [{}]", s.confident)),
+            };
             pb.set_message(format!(
-                "{start}loss {:.4} psnr {:.1} G {} screws [{}]",
-                s.loss, s.psnr, s.gaussians, s.confident
+                "{what}loss {:.4} psnr {:.1} G {}{screws}",
+                s.loss, s.psnr, s.gaussians
             ));
         }
     })?;

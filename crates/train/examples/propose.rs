@@ -8,6 +8,21 @@
 use screwsplat_data::{Variant, read_dataset};
 use std::time::Instant;
 
+/// The value of environment variable `name`, `default` when it is unset;
+/// a value that does not parse, or that `ok` refuses, ends the run naming it.
+fn env_or<T: std::str::FromStr>(name: &str, default: T, ok: impl Fn(&T) -> bool) -> T {
+    let Ok(text) = std::env::var(name) else {
+        return default;
+    };
+    match text.parse() {
+        Ok(v) if ok(&v) => v,
+        _ => {
+            eprintln!("error: {name}={text} is not a valid value");
+            std::process::exit(2);
+        }
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let Some(path) = args.first() else {
@@ -29,7 +44,14 @@ fn main() {
                 std::process::exit(2);
             }
         };
-        let front = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(180.0);
+        let front: f64 = match args.get(2).map(|a| a.parse::<f64>()) {
+            None => 180.0,
+            Some(Ok(f)) if f.is_finite() && f > 0.0 => f,
+            Some(_) => {
+                eprintln!("error: FRONT_DEG {} is not a positive angle", args[2]);
+                std::process::exit(2);
+            }
+        };
         ds = match v.apply(&ds, front) {
             Ok(d) => d,
             Err(e) => {
@@ -40,17 +62,9 @@ fn main() {
     }
     let t = Instant::now();
     let mut cfg = screwsplat_train::TrainConfig::default();
-    if let Some(seed) = std::env::var("PROPOSE_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-    {
-        cfg.seed = seed;
-    }
+    cfg.seed = env_or("PROPOSE_SEED", cfg.seed, |_| true);
     use screwsplat_train::propose::{MIN_SCORE, SPLAT_STEPS, propose_from_clouds, surface_clouds};
-    let steps = std::env::var("PROPOSE_STEPS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(SPLAT_STEPS);
+    let steps = env_or("PROPOSE_STEPS", SPLAT_STEPS, |&n| n > 0);
     // The static fits take most of the time: PROPOSE_CACHE=FILE keeps their
     // clouds, so that the proposals from them can be tried again at once.
     let cache = std::env::var_os("PROPOSE_CACHE").map(std::path::PathBuf::from);
@@ -82,7 +96,8 @@ fn main() {
                         .iter()
                         .map(|v| v.iter().map(|(p, s)| (p.to_array(), *s)).collect())
                         .collect();
-                    std::fs::write(f, serde_json::to_vec(&plain).expect("plain numbers"))
+                    let bytes = serde_json::to_vec(&plain).expect("plain numbers");
+                    screwsplat_files::write_atomic(f, &bytes)
                         .unwrap_or_else(|e| eprintln!("warning: {}: {e}", f.display()));
                 }
                 c
@@ -93,10 +108,7 @@ fn main() {
             }
         },
     };
-    let min_score = std::env::var("PROPOSE_MIN_SCORE")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(MIN_SCORE);
+    let min_score = env_or("PROPOSE_MIN_SCORE", MIN_SCORE, |s: &f64| s.is_finite());
     let p = propose_from_clouds(&clouds, cfg.init_extent as f64, min_score);
     println!(
         "{:.2} s, voxel {:.4}, {}",

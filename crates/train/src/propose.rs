@@ -287,23 +287,24 @@ pub fn propose_from_clouds(
     // Two fits sample the same surface with different Gaussians: a voxel
     // has moved only when nothing of the other configuration is within two
     // voxels of it.
-    let near: Vec<Vec<bool>> = hulls
+    let grown: Vec<Vec<bool>> = hulls
         .occupied
         .iter()
-        .map(|h| grow(&hulls.grid, &grow(&hulls.grid, h)))
+        .map(|h| grow(&hulls.grid, h))
         .collect();
+    let near: Vec<Vec<bool>> = grown.iter().map(|g| grow(&hulls.grid, g)).collect();
     // A piece cut from configuration `a` is to cover, in another
     // configuration, what lies away from `a`'s surface. Measured against
     // what is common to every configuration instead, the inside of a
     // cabinet that all but the closed configuration show would count as
     // motion for a piece cut from an open one, and the door would cover
     // only a small share of it.
-    let targets_of =
-        |a: usize| -> Vec<Target> { (0..k).map(|c| Target::new(&hulls, c, &near[a])).collect() };
     let mut found = Vec::new();
     let mut group = 0;
-    for a in 0..k {
-        let targets = targets_of(a);
+    for a in 0..k.saturating_sub(1) {
+        let targets: Vec<Target> = (0..k)
+            .map(|c| Target::new(&hulls, c, &grown[c], &near[a]))
+            .collect();
         for b in a + 1..k {
             let only_a = minus(&hulls.occupied[a], &near[b]);
             let only_b = minus(&hulls.occupied[b], &near[a]);
@@ -510,16 +511,17 @@ fn thin(p: &[DVec3]) -> Vec<DVec3> {
 
 /// One configuration's surface (grown by a voxel) and what it holds
 /// away from the surface of the configuration a piece was cut from.
-struct Target {
+struct Target<'g> {
     grid: TsdfGrid,
-    grown: Vec<bool>,
+    grown: &'g [bool],
     beyond_source: Vec<DVec3>,
 }
 
-impl Target {
-    /// Configuration `c` as seen from a piece whose configuration's surface,
-    /// grown twice, is `source_near`.
-    fn new(h: &Hulls, c: usize, source_near: &[bool]) -> Self {
+impl<'g> Target<'g> {
+    /// Configuration `c`, whose surface grown by a voxel is `grown`, as
+    /// seen from a piece whose configuration's surface, grown twice, is
+    /// `source_near`.
+    fn new(h: &Hulls, c: usize, grown: &'g [bool], source_near: &[bool]) -> Self {
         let grid = h.grid;
         let occ = &h.occupied[c];
         let beyond: Vec<usize> = (0..occ.len())
@@ -527,7 +529,7 @@ impl Target {
             .collect();
         Self {
             grid,
-            grown: grow(&grid, occ),
+            grown,
             beyond_source: thin(&points(&grid, &beyond)),
         }
     }

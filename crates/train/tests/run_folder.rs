@@ -13,6 +13,14 @@ fn tiny() -> screwsplat_data::Dataset {
     tiny::tiny("drawer", 2)
 }
 
+/// The message of a fit that must fail.
+fn fit_error(ds: &screwsplat_data::Dataset, o: &screwsplat_train::FitOptions) -> String {
+    match fit(ds, o, &mut |_| {}) {
+        Ok(_) => panic!("the fit was expected to fail"),
+        Err(e) => e.to_string(),
+    }
+}
+
 fn optimizer_files(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
@@ -62,10 +70,7 @@ fn a_kill_between_the_checkpoint_writes_resumes_from_the_last_whole_pair() {
         d.path().join("checkpoint-000000020.opt"),
     )
     .unwrap();
-    let err = fit(&ds, &opts(d.path(), true, None), &mut |_| {})
-        .err()
-        .unwrap()
-        .to_string();
+    let err = fit_error(&ds, &opts(d.path(), true, None));
     assert!(
         err.contains("checkpoint-000000020.opt") && err.contains("does not belong to"),
         "{err}"
@@ -91,10 +96,7 @@ fn a_second_fit_into_a_folder_in_use_is_refused_naming_the_holder() {
             })
         });
         started_rx.recv().unwrap();
-        let err = fit(ds, &opts(dir_path, false, Some(20)), &mut |_| {})
-            .err()
-            .unwrap()
-            .to_string();
+        let err = fit_error(ds, &opts(dir_path, false, Some(20)));
         assert!(
             err.contains("in use by another fit")
                 && err.contains(&format!("process {}", std::process::id())),
@@ -114,7 +116,7 @@ fn any_run_file_marks_a_folder_as_taken() {
     std::fs::write(dir.path().join("config.json"), b"{}").unwrap();
     let mut o = opts(dir.path(), false, Some(20));
     o.force = false;
-    let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
+    let err = fit_error(&ds, &o);
     assert!(
         err.contains("already holds a run") && err.contains("config.json"),
         "{err}"
@@ -155,7 +157,7 @@ fn resuming_a_finished_run_changes_nothing() {
     assert!(!stale.exists());
     let mut both = opts(dir.path(), true, None);
     both.force = true;
-    let err = fit(&ds, &both, &mut |_| {}).err().unwrap().to_string();
+    let err = fit_error(&ds, &both);
     assert!(err.contains("give one of them"), "{err}");
 }
 
@@ -171,10 +173,7 @@ fn a_fit_that_ends_showing_nothing_is_an_error() {
         }
     }
     let dir = tempfile::tempdir().unwrap();
-    let err = fit(&ds, &opts(dir.path(), false, None), &mut |_| {})
-        .err()
-        .unwrap()
-        .to_string();
+    let err = fit_error(&ds, &opts(dir.path(), false, None));
     assert!(
         err.contains("no visible Gaussian") || err.contains("no better than a blank white"),
         "{err}"
@@ -192,10 +191,7 @@ fn a_resume_with_other_images_or_other_settings_is_refused() {
     other.configurations[1].frames[2]
         .image
         .put_pixel(5, 5, image::Rgba([1, 2, 3, 255]));
-    let err = fit(&other, &opts(dir.path(), true, None), &mut |_| {})
-        .err()
-        .unwrap()
-        .to_string();
+    let err = fit_error(&other, &opts(dir.path(), true, None));
     assert!(
         err.contains("made from other images") && err.contains("configuration 1"),
         "{err}"
@@ -206,10 +202,7 @@ fn a_resume_with_other_images_or_other_settings_is_refused() {
     let good = extra["dataset"].clone();
     extra["dataset"] = serde_json::json!("broken");
     screwsplat_model::save_model(&ckpt, &model, &extra).unwrap();
-    let err = fit(&ds, &opts(dir.path(), true, None), &mut |_| {})
-        .err()
-        .unwrap()
-        .to_string();
+    let err = fit_error(&ds, &opts(dir.path(), true, None));
     assert!(err.contains("its dataset fingerprint"), "{err}");
     extra["dataset"] = good;
     screwsplat_model::save_model(&ckpt, &model, &extra).unwrap();
@@ -218,7 +211,7 @@ fn a_resume_with_other_images_or_other_settings_is_refused() {
     let mut o = opts(dir.path(), true, Some(40));
     o.config.beta = 0.5;
     o.given = vec!["beta".into()];
-    let err = fit(&ds, &o, &mut |_| {}).err().unwrap().to_string();
+    let err = fit_error(&ds, &o);
     assert!(
         err.contains("--beta 0.5 differs from the run's 0.002"),
         "{err}"
@@ -274,10 +267,7 @@ fn the_proposals_are_made_once_kept_in_the_folder_and_reported() {
         serde_json::to_vec(&tiny::config()).unwrap(),
     )
     .unwrap();
-    let err = fit(&ds, &opts(run3.path(), true, None), &mut |_| {})
-        .err()
-        .unwrap()
-        .to_string();
+    let err = fit_error(&ds, &opts(run3.path(), true, None));
     assert!(
         err.contains("proposals.json") && err.contains("zero axis"),
         "{err}"
