@@ -568,6 +568,10 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     if retyped > 0 {
         println!("turned {retyped} hinge(s) moving their part as a slide into slides");
     }
+    let audited = rep.extra["audited"].as_array().map_or(0, |s| s.len());
+    if audited > 0 {
+        println!("moved {audited} joint value(s) that training had left in a worse place");
+    }
     println!("recovered joints: {}", rep.joints.len());
     for (i, j) in rep.joints.iter().enumerate() {
         let evidence = match j.fold_cost {

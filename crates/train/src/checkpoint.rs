@@ -1,7 +1,7 @@
 //! Checkpoints: the trainer's model (`checkpoint.ssm`) and the optimiser
 //! state of the same step (`checkpoint-<step>.opt`, in the format of
 //! [`crate::optimizer_state`]), with what else a resume needs: the step,
-//! the seconds so far, the folds, splits and retypes done, the starts and
+//! the seconds so far, the folds, splits, retypes and value moves done, the starts and
 //! a fingerprint of the dataset. The model names its optimiser file, which
 //! is written first under a name of its own, so a kill at any instant
 //! leaves one whole pair (see [`save_checkpoint`]).
@@ -100,6 +100,7 @@ pub(crate) fn save_checkpoint(
         "folds": t.folds,
         "splits": t.splits,
         "retyped": t.retyped,
+        "audited": t.audited,
         "pruned_invisible": t.pruned_invisible,
         "start": meta.start,
         "starts": meta.starts,
@@ -247,6 +248,7 @@ pub(crate) fn load_checkpoint(
     t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
     t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
     t.retyped = serde_json::from_value(extra["retyped"].clone()).unwrap_or_default();
+    t.audited = serde_json::from_value(extra["audited"].clone()).unwrap_or_default();
     t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
     Ok((extra["seconds"].as_f64().unwrap_or(0.0), meta))
 }

@@ -121,6 +121,13 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
     #[serde(default)]
     pub retype_slides: bool,
+    /// Last at the pruning step, search every kept joint's value in every
+    /// configuration over its whole range and keep a value found where it
+    /// lowers that configuration's loss by 2 % (a drawer left behind the
+    /// body in one configuration). `false` leaves the trained values.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
+    #[serde(default)]
+    pub audit_values: bool,
     /// Smallest relative loss decrease for which a split is kept.
     #[arg(long, default_value_t = 0.05, value_parser = non_negative, help_heading = "Screws")]
     #[serde(default = "five_hundredths")]
@@ -508,7 +515,7 @@ mod tests {
         assert_eq!(c.reinit_at, vec![1500, 4500, 7500, 10500]);
         assert_eq!((c.screw_prune_at, c.min_confidence), (20_001, 0.1));
         assert_eq!((c.starts, c.select_at), (super::DEFAULT_STARTS, 15_000));
-        assert!(c.joint_refine && c.split_parts && c.retype_slides);
+        assert!(c.joint_refine && c.split_parts && c.retype_slides && c.audit_values);
         assert_eq!((c.checkpoint_every, c.log_every), (500, 50));
     }
 

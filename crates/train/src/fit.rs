@@ -147,6 +147,8 @@ pub struct Trainer<'a> {
     pub splits: Vec<crate::split::SplitDecision>,
     /// Hinges that became slides at the pruning step.
     pub retyped: Vec<crate::retype::RetypeDecision>,
+    /// Values moved by the audit at the pruning step.
+    pub audited: Vec<crate::audit::AuditDecision>,
     /// Invisible Gaussians removed at the pruning step.
     pub pruned_invisible: usize,
     /// Where the time of the last step went.
@@ -261,6 +263,7 @@ impl<'a> Trainer<'a> {
             folds: Default::default(),
             splits: Vec::new(),
             retyped: Vec::new(),
+            audited: Vec::new(),
             pruned_invisible: 0,
             step_times: StageTimes::default(),
         })
@@ -581,6 +584,16 @@ impl<'a> Trainer<'a> {
                     self.refit_folds(&views, &cfg, &ropts)?;
                     self.folds.refit_seconds = started.elapsed().as_secs_f64();
                 }
+                if self.config.audit_values {
+                    self.audited = crate::audit::audit_values(
+                        &mut self.model,
+                        &views,
+                        &self.raster,
+                        &ropts,
+                        cfg.lambda_dssim,
+                    )
+                    .map_err(render_err)?;
+                }
             }
             settle_after_prune(
                 &mut self.model,
@@ -714,6 +727,7 @@ impl<'a> Trainer<'a> {
             folds: Default::default(),
             splits: Vec::new(),
             retyped: Vec::new(),
+            audited: Vec::new(),
             pruned_invisible: 0,
             step_times: StageTimes::default(),
         };

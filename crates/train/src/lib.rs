@@ -5,6 +5,7 @@
 #![warn(missing_docs)]
 
 pub mod adam;
+pub mod audit;
 pub mod checkpoint;
 pub mod config;
 pub mod densify;

@@ -80,6 +80,16 @@ pub const MIN_SCORE: f64 = 0.25;
 /// with half as the bar (a door swung into its cabinet) put 53-59 %
 /// there.
 pub const MIN_ON_SURFACE: f64 = 0.75;
+/// Farthest a proposed hinge's axis line may pass from its piece's centre,
+/// in RMS radii of the piece. A real hinge runs along an edge of its part:
+/// the right hinges proposed for laptop lids, fridge and cabinet doors lay
+/// 0.9 to 2.2 radii out. A registration that implies a turn about a line
+/// farther off is a mismatch (on the five-joint cabinet a door's piece
+/// registered onto the wrong pose gave hinges 3.0 to 5.4 radii out, about
+/// lines in front of the cabinet, with scores of 0.26-0.37), and a part
+/// that truly moves so is carried as a slide at the pruning step anyway
+/// ([`crate::retype::SLIDE_LEVER`]).
+pub const MAX_HINGE_LEVER: f64 = 2.5;
 /// Points a piece is thinned to before registration and scoring.
 const MAX_POINTS: usize = 1500;
 
@@ -232,6 +242,7 @@ fn splat_cloud(
         fold_tolerance: 0.0,
         split_parts: false,
         retype_slides: false,
+        audit_values: false,
         refit_steps: 0,
         joint_refine: false,
         ..config.clone()
@@ -322,6 +333,7 @@ pub fn propose_from_clouds(
                     let Ok(regs) = register(&src, &dst) else {
                         continue;
                     };
+
                     group += 1;
                     for r in regs {
                         let rms = r.rms / voxel;
@@ -594,6 +606,15 @@ fn candidate(
         let tp = t - axis * along;
         let p0 = 0.5 * (tp + axis.cross(tp) / (0.5 * angle).tan());
         let point = p0 + axis * (centre - p0).dot(axis);
+        let rms = (piece
+            .iter()
+            .map(|p| p.distance_squared(centre))
+            .sum::<f64>()
+            / piece.len() as f64)
+            .sqrt();
+        if point.distance(centre) > MAX_HINGE_LEVER * rms {
+            return None;
+        }
         (
             JointKind::Revolute,
             axis,
@@ -905,6 +926,60 @@ mod tests {
                 want.to_degrees()
             );
         }
+    }
+
+    #[test]
+    fn a_piece_turned_about_a_line_far_outside_it_is_no_hinge() {
+        // A panel beside a box, turned 45 degrees about a vertical line
+        // through `pivot`.
+        let panel = DVec3::new(0.2, 0.03, 0.2);
+        let rest = Rigid::from_translation(DVec3::new(-0.05, -0.1, 0.0));
+        let turn = 45f64.to_radians();
+        let scene = |pivot: DVec3| {
+            let clouds: Vec<Vec<(DVec3, f64)>> = [0.0, turn]
+                .iter()
+                .enumerate()
+                .map(|(k, a)| {
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(k as u64);
+                    let base = DVec3::new(0.2, 0.2, 0.2);
+                    let mut pts = box_surface(&mut rng, base, 6000, &Rigid::IDENTITY);
+                    let m = Rigid::rotation_about(DVec3::Z, pivot, *a).compose(&rest);
+                    pts.extend(box_surface(&mut rng, panel, 4000, &m));
+                    pts
+                })
+                .collect();
+            let hulls = occupancy(&clouds, 0.5).unwrap();
+            let grown: Vec<Vec<bool>> = hulls
+                .occupied
+                .iter()
+                .map(|h| grow(&hulls.grid, h))
+                .collect();
+            let near: Vec<Vec<bool>> = grown.iter().map(|g| grow(&hulls.grid, g)).collect();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+            let piece: Vec<DVec3> = box_surface(&mut rng, panel, 1500, &rest)
+                .into_iter()
+                .map(|(p, _)| p)
+                .collect();
+            let targets: Vec<Target> = (0..2)
+                .map(|c| Target::new(&hulls, c, &grown[c], &near[0]))
+                .collect();
+            let motion = Rigid::rotation_about(DVec3::Z, pivot, turn);
+            candidate(
+                &motion,
+                &piece,
+                hulls.grid.voxel_size(),
+                [0, 1],
+                1.0,
+                &targets,
+                0.0,
+            )
+        };
+        // About its own edge (1.2 RMS radii from its centre) the panel is a
+        // hinge; about a line 0.35 m from its centre (4.3 radii), no.
+        let edge = scene(DVec3::new(-0.05, -0.1, 0.0));
+        assert!(edge.as_ref().is_some_and(|p| p.score > 0.5), "{edge:?}");
+        let far = scene(DVec3::new(0.05, -0.45, 0.0));
+        assert!(far.is_none(), "{far:?}");
     }
 
     #[test]

@@ -703,6 +703,7 @@ fn report(
             "folds": t.folds,
             "splits": t.splits,
             "retyped": t.retyped,
+            "audited": t.audited,
             "pruned_invisible": t.pruned_invisible,
             "starts": starts,
             "profile": crate::profile::to_json(phase_time),

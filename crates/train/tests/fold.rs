@@ -2,12 +2,14 @@
 //! one configuration went wrong while an extra screw showed it there is
 //! folded into one screw with the right value; two drawers that one slide
 //! carried are split apart, each with its own values; a drawer that a
-//! far hinge carried becomes a slide.
+//! far hinge carried becomes a slide; values left in the wrong place are
+//! searched back.
 
 use glam::DVec3;
 use screwsplat_data::Dataset;
 use screwsplat_math::{Camera, Screw};
 use screwsplat_model::{JointAngles, Model, PartGaussians, ScrewPrimitive, Screws};
+use screwsplat_train::audit::{MIN_GAIN as AUDIT_MIN_GAIN, audit_values};
 use screwsplat_train::fold::{FoldConfig, FoldViews, fold_redundant};
 use screwsplat_train::retype::retype_slides;
 use screwsplat_train::split::{SplitDecision, split_merged};
@@ -401,5 +403,46 @@ fn a_door_hinged_at_its_edge_keeps_its_hinge() {
     let mut model = truth.clone();
     let decisions = retype_slides(&mut model, &views, &raster(), &ropts(), lambda).unwrap();
     assert!(decisions.is_empty(), "{decisions:?}");
+    assert_eq!(model, truth);
+}
+
+#[test]
+fn values_left_in_the_wrong_place_are_searched_back_and_right_ones_stay() {
+    let lambda = FoldConfig::default().lambda_dssim;
+    // Two drawers, the second pushed 9 cm the wrong way in configuration
+    // 1, and a door swung to the wrong side in configuration 2: training
+    // cannot bring either back along its gradient.
+    let values: Vec<Vec<f64>> = DRAWER_VALUES.iter().map(|v| v.to_vec()).collect();
+    let truth = drawers(false);
+    let ds = dataset_with(&truth, &values);
+    let views = FoldViews::new(&ds, 6);
+    let mut broken = truth.clone();
+    broken.angles.set_angle(1, 1, -0.09);
+    let moved = audit_values(&mut broken, &views, &raster(), &ropts(), lambda).unwrap();
+    assert_eq!(moved.len(), 1, "{moved:?}");
+    assert_eq!((moved[0].screw, moved[0].config), (1, 1));
+    assert!((moved[0].from + 0.09).abs() < 1e-6, "{moved:?}");
+    assert!(moved[0].loss_after < moved[0].loss_before * (1.0 - AUDIT_MIN_GAIN));
+    let got = broken.angles.angle(1, 1);
+    assert!((got - DRAWER_VALUES[1][1]).abs() < 0.003, "{got}");
+
+    let truth = scene(false);
+    let ds = dataset(&truth);
+    let views = FoldViews::new(&ds, 6);
+    let mut broken = truth.clone();
+    broken.angles.set_angle(2, 0, -1.2);
+    let moved = audit_values(&mut broken, &views, &raster(), &ropts(), lambda).unwrap();
+    assert_eq!(moved.len(), 1, "{moved:?}");
+    let got = broken.angles.angle(2, 0);
+    assert!(
+        (got - DOOR_VALUES[2]).abs() < 1f64.to_radians(),
+        "{got} vs {}",
+        DOOR_VALUES[2]
+    );
+
+    // Where every value is right, nothing moves.
+    let mut model = truth.clone();
+    let moved = audit_values(&mut model, &views, &raster(), &ropts(), lambda).unwrap();
+    assert!(moved.is_empty(), "{moved:?}");
     assert_eq!(model, truth);
 }
