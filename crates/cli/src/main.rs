@@ -568,7 +568,9 @@ fn print_joints(rep: &RunReport, ds: &Dataset) {
     if retyped > 0 {
         println!("turned {retyped} hinge(s) moving their part as a slide into slides");
     }
-    let audited = rep.extra["audited"].as_array().map_or(0, |s| s.len());
+    let audited = rep.extra["audited"]["moved"]
+        .as_array()
+        .map_or(0, |s| s.len());
     if audited > 0 {
         println!("moved {audited} joint value(s) that training had left in a worse place");
     }

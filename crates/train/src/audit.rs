@@ -41,16 +41,26 @@ pub struct AuditDecision {
     pub loss_after: f64,
 }
 
+/// What the audit did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Audit {
+    /// The values moved, in order.
+    pub moved: Vec<AuditDecision>,
+    /// Seconds the audit took.
+    pub seconds: f64,
+}
+
 /// Searches every screw's value in every configuration, screw by screw,
 /// keeping a new value where it lowers that configuration's loss by
-/// [`MIN_GAIN`]. Returns the values moved, in order.
+/// [`MIN_GAIN`].
 pub fn audit_values(
     model: &mut Model,
     views: &FoldViews<'_>,
     raster: &RasterConfig,
     ropts: &ReplicateOptions,
     lambda: f32,
-) -> Result<Vec<AuditDecision>, RenderError> {
+) -> Result<Audit, RenderError> {
+    let started = std::time::Instant::now();
     let mut moved = Vec::new();
     let mut losses = (0..model.n_configs())
         .map(|k| views.loss_of(model, Some(k), 1, f64::INFINITY, raster, ropts, lambda))
@@ -82,5 +92,8 @@ pub fn audit_values(
             }
         }
     }
-    Ok(moved)
+    Ok(Audit {
+        moved,
+        seconds: started.elapsed().as_secs_f64(),
+    })
 }

@@ -148,7 +148,7 @@ pub struct Trainer<'a> {
     /// Hinges that became slides at the pruning step.
     pub retyped: Vec<crate::retype::RetypeDecision>,
     /// Values moved by the audit at the pruning step.
-    pub audited: Vec<crate::audit::AuditDecision>,
+    pub audited: crate::audit::Audit,
     /// Invisible Gaussians removed at the pruning step.
     pub pruned_invisible: usize,
     /// Where the time of the last step went.
@@ -263,7 +263,7 @@ impl<'a> Trainer<'a> {
             folds: Default::default(),
             splits: Vec::new(),
             retyped: Vec::new(),
-            audited: Vec::new(),
+            audited: Default::default(),
             pruned_invisible: 0,
             step_times: StageTimes::default(),
         })
@@ -727,7 +727,7 @@ impl<'a> Trainer<'a> {
             folds: Default::default(),
             splits: Vec::new(),
             retyped: Vec::new(),
-            audited: Vec::new(),
+            audited: Default::default(),
             pruned_invisible: 0,
             step_times: StageTimes::default(),
         };

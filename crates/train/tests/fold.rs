@@ -418,7 +418,9 @@ fn values_left_in_the_wrong_place_are_searched_back_and_right_ones_stay() {
     let views = FoldViews::new(&ds, 6);
     let mut broken = truth.clone();
     broken.angles.set_angle(1, 1, -0.09);
-    let moved = audit_values(&mut broken, &views, &raster(), &ropts(), lambda).unwrap();
+    let moved = audit_values(&mut broken, &views, &raster(), &ropts(), lambda)
+        .unwrap()
+        .moved;
     assert_eq!(moved.len(), 1, "{moved:?}");
     assert_eq!((moved[0].screw, moved[0].config), (1, 1));
     assert!((moved[0].from + 0.09).abs() < 1e-6, "{moved:?}");
@@ -431,7 +433,9 @@ fn values_left_in_the_wrong_place_are_searched_back_and_right_ones_stay() {
     let views = FoldViews::new(&ds, 6);
     let mut broken = truth.clone();
     broken.angles.set_angle(2, 0, -1.2);
-    let moved = audit_values(&mut broken, &views, &raster(), &ropts(), lambda).unwrap();
+    let moved = audit_values(&mut broken, &views, &raster(), &ropts(), lambda)
+        .unwrap()
+        .moved;
     assert_eq!(moved.len(), 1, "{moved:?}");
     let got = broken.angles.angle(2, 0);
     assert!(
@@ -442,7 +446,7 @@ fn values_left_in_the_wrong_place_are_searched_back_and_right_ones_stay() {
 
     // Where every value is right, nothing moves.
     let mut model = truth.clone();
-    let moved = audit_values(&mut model, &views, &raster(), &ropts(), lambda).unwrap();
-    assert!(moved.is_empty(), "{moved:?}");
+    let audit = audit_values(&mut model, &views, &raster(), &ropts(), lambda).unwrap();
+    assert!(audit.moved.is_empty(), "{audit:?}");
     assert_eq!(model, truth);
 }
