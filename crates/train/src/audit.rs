@@ -5,8 +5,9 @@
 //! configuration pushed behind another surface stays there: on the built-in
 //! dresser a drawer's value in one configuration sat 58 mm inside the body,
 //! where nothing of it shows, while the drawer's front was drawn by other
-//! Gaussians. Each value is searched on a grid of the whole range
-//! ([`search_value`], judged on a third of the configuration's fold views),
+//! Gaussians. Each value is searched on a grid around it, a full turn or
+//! 0.3 scene units either way ([`search_value`], judged on a third of the
+//! configuration's fold views),
 //! and the value found is kept only when that configuration's loss on all
 //! of its fold views falls by at least [`MIN_GAIN`]: judged on the third
 //! alone, a door of a Blender cabinet swung 77 degrees into its cabinet
@@ -19,9 +20,8 @@ use serde::{Deserialize, Serialize};
 
 /// Smallest relative decrease of a configuration's fold-view loss for
 /// which a searched value replaces the trained one. The dresser's drawer
-/// gained 8.6 %; values the search moved by less than a millimetre or half
-/// a degree, which training then settles anyway, changed the loss by at
-/// most 0.6 %.
+/// gained 8.6 %; values the search moved by about a millimetre, which
+/// training then settles anyway, changed the loss by at most 0.6 %.
 pub const MIN_GAIN: f64 = 0.02;
 
 /// One value that the audit moved.

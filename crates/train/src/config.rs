@@ -122,9 +122,10 @@ pub struct TrainConfig {
     #[serde(default)]
     pub retype_slides: bool,
     /// Last at the pruning step, search every kept joint's value in every
-    /// configuration over its whole range and keep a value found where it
-    /// lowers that configuration's loss by 2 % (a drawer left behind the
-    /// body in one configuration). `false` leaves the trained values.
+    /// configuration (a full turn, or 0.3 either way) and keep a value
+    /// found where it lowers that configuration's loss by 2 % (a drawer
+    /// left behind the body in one configuration). `false` leaves the
+    /// trained values.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, help_heading = "Screws")]
     #[serde(default)]
     pub audit_values: bool,

@@ -333,7 +333,6 @@ pub fn propose_from_clouds(
                     let Ok(regs) = register(&src, &dst) else {
                         continue;
                     };
-
                     group += 1;
                     for r in regs {
                         let rms = r.rms / voxel;
