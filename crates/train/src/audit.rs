@@ -6,10 +6,10 @@
 //! dresser a drawer's value in one configuration sat 58 mm inside the body,
 //! where nothing of it shows, while the drawer's front was drawn by other
 //! Gaussians. Each value is searched on a grid around it, a full turn or
-//! 0.3 scene units either way ([`search_value`], judged on a third of the
-//! configuration's fold views),
-//! and the value found is kept only when that configuration's loss on all
-//! of its fold views falls by at least [`MIN_GAIN`]: judged on the third
+//! 0.3 scene units either way (the fold search's value search, judged on
+//! a third of the configuration's fold views), and the value found is
+//! kept only when that configuration's loss on all of its fold views
+//! falls by at least [`MIN_GAIN`]: judged on the third
 //! alone, a door of a Blender cabinet swung 77 degrees into its cabinet
 //! lowered that loss by 4 % and raised it on all the views by 129 %.
 
