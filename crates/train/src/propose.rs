@@ -295,15 +295,7 @@ pub fn propose_from_clouds(
     };
     let voxel = hulls.grid.voxel_size();
     let k = hulls.occupied.len();
-    // Two fits sample the same surface with different Gaussians: a voxel
-    // has moved only when nothing of the other configuration is within two
-    // voxels of it.
-    let grown: Vec<Vec<bool>> = hulls
-        .occupied
-        .iter()
-        .map(|h| grow(&hulls.grid, h))
-        .collect();
-    let near: Vec<Vec<bool>> = grown.iter().map(|g| grow(&hulls.grid, g)).collect();
+    let (grown, near) = grown_and_near(&hulls);
     // A piece cut from configuration `a` is to cover, in another
     // configuration, what lies away from `a`'s surface. Measured against
     // what is common to every configuration instead, the inside of a
@@ -434,6 +426,19 @@ fn occupancy(clouds: &[Vec<(DVec3, f64)>], half_extent: f64) -> Result<Hulls, St
         })
         .collect();
     Ok(Hulls { grid, occupied })
+}
+
+/// Each configuration's surface grown by one voxel, and by two. Two fits
+/// sample the same surface with different Gaussians: a voxel has moved
+/// only when nothing of the other configuration is within two voxels of it.
+fn grown_and_near(hulls: &Hulls) -> (Vec<Vec<bool>>, Vec<Vec<bool>>) {
+    let grown: Vec<Vec<bool>> = hulls
+        .occupied
+        .iter()
+        .map(|h| grow(&hulls.grid, h))
+        .collect();
+    let near = grown.iter().map(|g| grow(&hulls.grid, g)).collect();
+    (grown, near)
 }
 
 /// The voxels within one step (26 neighbours) of a set voxel.
@@ -948,12 +953,7 @@ mod tests {
                 })
                 .collect();
             let hulls = occupancy(&clouds, 0.5).unwrap();
-            let grown: Vec<Vec<bool>> = hulls
-                .occupied
-                .iter()
-                .map(|h| grow(&hulls.grid, h))
-                .collect();
-            let near: Vec<Vec<bool>> = grown.iter().map(|g| grow(&hulls.grid, g)).collect();
+            let (grown, near) = grown_and_near(&hulls);
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
             let piece: Vec<DVec3> = box_surface(&mut rng, panel, 1500, &rest)
                 .into_iter()
