@@ -24,6 +24,7 @@ mod goal;
 mod plan;
 mod render;
 mod run_files;
+mod splat;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
 /// splats) from RGB images of an object in a few joint configurations.
@@ -64,6 +65,9 @@ enum Command {
     Objects,
     /// Recover parts and joints from a dataset (ScrewSplat optimisation).
     Fit(FitArgs),
+    /// Plain 3D Gaussian splatting of one configuration (no joints), with
+    /// the standard 3DGS schedule; writes a 3DGS PLY.
+    Splat(splat::SplatArgs),
     /// Plan a Franka Panda trajectory that moves one recovered joint.
     Plan(plan::PlanArgs),
     /// Estimate the joint values of the object seen in new images.
@@ -165,6 +169,7 @@ fn main() {
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let given = matches
         .subcommand_matches("fit")
+        .or_else(|| matches.subcommand_matches("splat"))
         .map(given_train_flags)
         .unwrap_or_default();
     if let Err(e) = run(cli, given) {
@@ -199,7 +204,7 @@ fn warn_about(ds: &Dataset) {
     }
 }
 
-/// The training settings given on the command line of `fit` (not left at
+/// The training settings given on the command line of `fit` or `splat` (not left at
 /// their defaults), by their field names.
 fn given_train_flags(m: &clap::ArgMatches) -> Vec<String> {
     let fields = serde_json::to_value(TrainConfig::default()).unwrap_or_default();
@@ -264,6 +269,7 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
             print_joints(&rep, &ds);
             Ok(())
         }
+        Command::Splat(a) => splat::splat(&a, cli.quiet, given),
         Command::Plan(a) => plan::plan(&a),
         Command::Estimate(a) => estimate::estimate(&a),
         Command::Render(a) => render::render(&a),

@@ -320,3 +320,89 @@ fn bench_runs_every_variant_and_seed_into_one_table() {
     ]);
     assert!(!ok && err.contains("variant"), "{err}");
 }
+
+#[test]
+fn splat_fits_one_configuration_holds_out_views_and_writes_a_ply() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dir.path().join("ds");
+    let ds_s = ds.to_str().unwrap();
+    let (ok, _, err) = screwsplat(&[
+        "synth", "laptop", "--out", ds_s, "--width", "64", "--height", "48", "--quiet",
+    ]);
+    assert!(ok, "synth failed: {err}");
+    let run = dir.path().join("run");
+    let run_s = run.to_str().unwrap();
+    let fit = |extra: &[&str]| {
+        let mut args = vec![
+            "splat",
+            ds_s,
+            "--out",
+            run_s,
+            "--iterations",
+            "300",
+            "--densify-from",
+            "50",
+            "--densify-until",
+            "250",
+            "--densify-every",
+            "50",
+            "--threads",
+            "2",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        screwsplat(&args)
+    };
+    let (ok, out, err) = fit(&["--config", "2"]);
+    assert!(ok, "splat failed: {err}");
+    assert!(out.contains("held-out views (6)"), "{out}");
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("report.json")).unwrap()).unwrap();
+    let st = &rep["extra"]["static"];
+    assert_eq!(st["configuration"], "train/2", "{st}");
+    assert_eq!(
+        (st["train_views"].as_u64(), st["test_views"].as_u64()),
+        (Some(42), Some(6))
+    );
+    let psnr = st["test_psnr_db"].as_f64().unwrap();
+    // White alone scores about 14 dB on these views.
+    assert!(psnr > 22.0, "held-out PSNR {psnr}");
+    assert_eq!(rep["joints"].as_array().map(Vec::len), Some(0));
+    assert_eq!(rep["iterations"], 300);
+    let schedule = &rep["extra"]["schedule"];
+    assert!(
+        schedule["reinit_at"].as_array().unwrap().is_empty(),
+        "{schedule}"
+    );
+    assert_eq!(schedule["densify_until"], 250, "absolute steps: {schedule}");
+    let ply = std::fs::read(run.join("point_cloud.ply")).unwrap();
+    let end = ply
+        .windows(10)
+        .position(|w| w == b"end_header")
+        .expect("a PLY header");
+    let head = String::from_utf8_lossy(&ply[..end]).into_owned();
+    let n: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(0);
+    assert!(head.starts_with("ply\n") && n > 50, "{head}");
+    assert!(head.contains("property float f_dc_0") && head.contains("property float rot_3"));
+
+    // The folder holds a run: neither a silent restart nor another split.
+    let (ok, _, err) = fit(&["--config", "2"]);
+    assert!(!ok && err.contains("already holds a run"), "{err}");
+    let (ok, _, err) = fit(&["--config", "1", "--resume"]);
+    assert!(!ok && err.contains("keeps its views"), "{err}");
+    let (ok, out, err) = fit(&["--config", "2", "--resume"]);
+    assert!(ok && out.contains("held-out views (6)"), "{out}{err}");
+    let (ok, _, err) = fit(&["--config", "9", "--force"]);
+    assert!(!ok && err.contains("5 configurations"), "{err}");
+    let (ok, _, err) = fit(&["--config", "drawer", "--force"]);
+    assert!(
+        !ok && err.contains("no configuration of that name"),
+        "{err}"
+    );
+    let (ok, _, err) = fit(&["--test-every", "1", "--force"]);
+    assert!(!ok && err.contains("leaves no training view"), "{err}");
+}

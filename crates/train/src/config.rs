@@ -217,6 +217,11 @@ pub struct TrainConfig {
     /// Log a record every this many steps.
     #[arg(long, default_value_t = 50, help_heading = "Output")]
     pub log_every: u64,
+    /// Use every step count as given, whatever the preset and the number
+    /// of iterations (a static fit's 3DGS schedule, [`TrainConfig::into_static`]).
+    #[arg(skip)]
+    #[serde(default)]
+    pub absolute_schedule: bool,
 }
 
 impl Default for TrainConfig {
@@ -265,7 +270,42 @@ fn five_hundredths() -> f64 {
     0.05
 }
 
+/// Steps of the standard 3D Gaussian splatting schedule.
+pub const STATIC_ITERATIONS: u64 = 30_000;
+
 impl TrainConfig {
+    /// The same settings for plain 3D Gaussian splatting of one
+    /// configuration: no screws, no proposals, starts, re-initialisations
+    /// or pruning step, and the standard 3DGS schedule in absolute steps
+    /// (30,000 steps unless `iterations` says otherwise; densification every
+    /// 100 steps from 500 to 15,000, opacity reset every 3,000, SH degree up
+    /// every 1,000), as given by this config's fields for those steps.
+    pub fn into_static(self) -> TrainConfig {
+        let iterations = self.iterations.unwrap_or(STATIC_ITERATIONS);
+        TrainConfig {
+            preset: Preset::Paper,
+            iterations: Some(iterations),
+            absolute_schedule: true,
+            beta: 0.0,
+            spawn: None,
+            revolute_screws: 0,
+            prismatic_screws: 0,
+            reinit_at: Vec::new(),
+            // Past the last step: never reached.
+            screw_prune_at: iterations + 1,
+            select_at: iterations + 1,
+            starts: 1,
+            propose_screws: false,
+            fold_tolerance: 0.0,
+            split_parts: false,
+            retype_slides: false,
+            audit_values: false,
+            refit_steps: 0,
+            joint_refine: false,
+            ..self
+        }
+    }
+
     /// Checks the relative loss changes, which a config.json read back on
     /// resume brings without the command line's checks.
     pub fn check(&self) -> Result<(), String> {
@@ -473,7 +513,11 @@ impl TrainConfig {
             Preset::Paper => PAPER_ITERATIONS,
             Preset::Fast => FAST_ITERATIONS,
         });
-        let f = iterations as f64 / PAPER_ITERATIONS as f64;
+        let f = if self.absolute_schedule {
+            1.0
+        } else {
+            iterations as f64 / PAPER_ITERATIONS as f64
+        };
         let s = |v: u64| ((v as f64 * f).round() as u64).max(1);
         Schedule {
             iterations,
@@ -521,6 +565,37 @@ mod tests {
     }
 
     use super::*;
+
+    #[test]
+    fn a_static_config_has_no_screws_and_the_3dgs_schedule_in_absolute_steps() {
+        let c = TrainConfig::default().into_static();
+        assert_eq!(c.revolute_screws + c.prismatic_screws, 0);
+        assert_eq!(
+            (c.starts, c.propose_screws, c.fold_tolerance),
+            (1, false, 0.0)
+        );
+        let s = c.resolved();
+        assert_eq!(s.iterations, STATIC_ITERATIONS);
+        assert_eq!(
+            (s.densify_from, s.densify_until, s.densify_every),
+            (500, 15_000, 100)
+        );
+        assert_eq!((s.opacity_reset_every, s.sh_every), (3000, 1000));
+        assert!(s.reinit_at.is_empty() && s.screw_prune_at > s.iterations);
+        // Fewer steps do not shrink the schedule, as they do for a fit.
+        let short = TrainConfig {
+            iterations: Some(2000),
+            ..TrainConfig::default()
+        };
+        assert_eq!(short.resolved().densify_from, 33);
+        let s = short.into_static().resolved();
+        assert_eq!(
+            (s.iterations, s.densify_from, s.sh_every),
+            (2000, 500, 1000)
+        );
+        assert!(s.select_at > 2000);
+        assert_eq!(TrainConfig::default().into_static().check(), Ok(()));
+    }
 
     #[test]
     fn a_config_with_a_negative_split_gain_is_refused() {
