@@ -37,9 +37,10 @@ pub struct SplatArgs {
     /// Start from the Gaussians of this 3DGS PLY file instead of random ones.
     #[arg(long)]
     init_ply: Option<PathBuf>,
-    /// Optimisation steps.
-    #[arg(long, default_value_t = screwsplat_train::config::STATIC_ITERATIONS,
-          value_parser = clap::value_parser!(u64).range(1..))]
+    /// Optimisation steps; 0 with --init-ply measures that PLY on the
+    /// held-out views as it is (another trainer's output, say) and writes
+    /// nothing.
+    #[arg(long, default_value_t = screwsplat_train::config::STATIC_ITERATIONS)]
     iterations: u64,
     /// Seed for every random choice.
     #[arg(long, default_value_t = 0)]
@@ -210,6 +211,9 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
     crate::warn_about(&ds);
     let c = pick(&ds, a.config.as_deref())?;
     let (train, held) = split(c, a.test_every)?;
+    if a.iterations == 0 {
+        return measure_only(a, c, &held);
+    }
     let want = Split {
         configuration: c.name.clone(),
         test_every: a.test_every,
@@ -313,6 +317,37 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
         _ => println!("no held-out views (--test-every 0)"),
     }
     println!("wrote {}", ply.display());
+    Ok(())
+}
+
+/// `--iterations 0`: the held-out PSNR and SSIM of the --init-ply
+/// Gaussians as they are.
+fn measure_only(a: &SplatArgs, c: &Configuration, held: &[usize]) -> Result<()> {
+    let Some(p) = &a.init_ply else {
+        bail!("--iterations 0 trains nothing: give --init-ply FILE to measure that PLY");
+    };
+    if held.is_empty() {
+        bail!("--iterations 0 measures the held-out views, and --test-every 0 holds out none");
+    }
+    use screwsplat_model::splats::{ImportOptions, Parts, import_ply};
+    let opts = ImportOptions {
+        n_parts: 1,
+        ..Default::default()
+    };
+    let gaussians = import_ply(p, &Parts::Uniform, &opts)
+        .with_context(|| format!("cannot read {}", p.display()))?;
+    let sh_degree = (gaussians.sh_coeffs as f64).sqrt().round() as u32 - 1;
+    let mut model = screwsplat_model::Model::init(0, 0.5, 0, 0, 1, gaussians.sh_coeffs, 0);
+    model.gaussians = gaussians;
+    model.sh_degree = sh_degree;
+    let test: Vec<&screwsplat_data::Frame> = held.iter().map(|&i| &c.frames[i]).collect();
+    let (psnr, ssim) = held_out(&model, &test)?;
+    println!(
+        "{}: held-out views ({}) of {}: PSNR {psnr:.2} dB, SSIM {ssim:.4}",
+        p.display(),
+        test.len(),
+        c.name
+    );
     Ok(())
 }
 

@@ -389,6 +389,31 @@ fn splat_fits_one_configuration_holds_out_views_and_writes_a_ply() {
     assert!(head.starts_with("ply\n") && n > 50, "{head}");
     assert!(head.contains("property float f_dc_0") && head.contains("property float rot_3"));
 
+    // The PLY measured as it is scores what the run measured.
+    let ply_s = run.join("point_cloud.ply");
+    let (ok, out, err) = screwsplat(&[
+        "splat",
+        ds_s,
+        "--config",
+        "2",
+        "--out",
+        run_s,
+        "--iterations",
+        "0",
+        "--init-ply",
+        ply_s.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let again: f64 = out
+        .split("PSNR ")
+        .nth(1)
+        .and_then(|t| t.split(" dB").next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no PSNR in {out}"));
+    assert!((again - psnr).abs() < 0.01, "{again} against {psnr}");
+    let (ok, _, err) = screwsplat(&["splat", ds_s, "--out", run_s, "--iterations", "0"]);
+    assert!(!ok && err.contains("give --init-ply"), "{err}");
+
     // The folder holds a run: neither a silent restart nor another split.
     let (ok, _, err) = fit(&["--config", "2"]);
     assert!(!ok && err.contains("already holds a run"), "{err}");
