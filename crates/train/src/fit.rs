@@ -607,12 +607,12 @@ impl<'a> Trainer<'a> {
 
     /// The second look at weakly supported screws (`refit_steps`): the
     /// screws whose cheapest fold cost lies between the fold tolerance and
-    /// [`WEAK_FOLD_COST`] are taken most hidden first (the smallest share
-    /// of their largest coverage in some configuration); each one's
-    /// shortlisted folds (into the base only for a part that some
-    /// configuration all but hides) are trained for `refit_steps` steps from here, as
-    /// is the unfolded model, and the first screw whose cheapest trained
-    /// fold is within the tolerance of the unfolded model's loss is folded;
+    /// [`WEAK_FOLD_COST`] are taken most hidden first
+    /// ([`second_look_suspects`]); each one's shortlisted folds (into the
+    /// base only for a part that some configuration all but hides) are
+    /// trained for `refit_steps` steps from here, as is the unfolded model,
+    /// and the first screw whose cheapest trained fold is within
+    /// [`second_look_tolerance`] of the unfolded model's loss is folded;
     /// then the search repeats. The fold search judges a fold with every
     /// Gaussian where it was, so it overstates the cost of folding a screw
     /// that only hides a face one configuration never shows: once folded,
@@ -633,23 +633,18 @@ impl<'a> Trainer<'a> {
             let coverage = views
                 .part_coverage(&self.model, &self.raster, ropts)
                 .map_err(render_err)?;
-            let costs = &self.folds.kept_costs;
-            let mut suspects: Vec<(f64, usize)> = (0..self.model.screws.len())
-                .filter(|&j| {
-                    let c = costs.get(j).copied().unwrap_or(f64::INFINITY);
-                    !self.model.screws.items[j].fixed_confidence
-                        && c > cfg.tolerance
-                        && c < WEAK_FOLD_COST
-                })
-                .map(|j| (hidden_share(&coverage[j]), j))
+            let fixed: Vec<bool> = self
+                .model
+                .screws
+                .items
+                .iter()
+                .map(|s| s.fixed_confidence)
                 .collect();
+            let suspects =
+                second_look_suspects(&self.folds.kept_costs, &coverage, &fixed, cfg.tolerance);
             if suspects.is_empty() {
                 return Ok(());
             }
-            // The most hidden first: folding a real part into a screw that
-            // only hides a face could be as cheap once trained (each then
-            // shows one configuration), but not the other way round first.
-            suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             let before = self.refit_loss(self.model.clone(), views, ropts)?;
             let revalue = crate::fold::revalue_for(&self.model);
             let mut applied = false;
@@ -676,8 +671,20 @@ impl<'a> Trainer<'a> {
                         best = Some((loss, target, trial));
                     }
                 }
+                let share = coverage[j].iter().sum::<f64>() / coverage[j].len().max(1) as f64;
+                let cost = best
+                    .as_ref()
+                    .map_or(f64::INFINITY, |b| b.0 / before.max(1e-12) - 1.0);
+                let fold = cost <= second_look_tolerance(hidden, cfg.tolerance);
+                self.folds.second_look.push(crate::fold::SecondLook {
+                    screw: j,
+                    hidden_share: hidden,
+                    part_share: share,
+                    cost,
+                    folded: fold,
+                });
                 if let Some((loss, target, trial)) = best
-                    && loss <= before * (1.0 + cfg.tolerance)
+                    && fold
                 {
                     self.folds.applied.push(crate::fold::FoldDecision {
                         screw: j,
@@ -801,6 +808,56 @@ impl<'a> Trainer<'a> {
 /// screws may fold into the base.
 pub const MAX_HIDDEN_SHARE_INTO_BASE: f64 = 0.05;
 
+/// Largest [`hidden_share`] of a part that counts as hidden in some
+/// configuration, what the second look is for: once such a part's screw
+/// is folded, a few steps of training hide the face it showed. The
+/// hidden slides it folded right had shares of 0.05 and less.
+pub const HIDDEN_PART_SHARE: f64 = 0.075;
+
+/// Largest relative loss increase of a trained fold in the second look
+/// for a part shown in every configuration (above [`HIDDEN_PART_SHARE`]).
+/// Training after a fold lets the rest of a model cover for a small part
+/// that every configuration shows: on the built-in cabinet-5 three drawers
+/// (shares 0.098, 0.13 and 0.37, the doors hiding them from some side
+/// views) were folded into one another and into a door at +8 % to +14 %
+/// after 300 steps, while the extra screws it folded on the built-in
+/// dresser-6 cost -0.8 % and +2 %.
+pub const SHOWN_PART_REFIT_TOLERANCE: f64 = 0.05;
+
+/// The largest trained fold cost at which the second look folds a screw
+/// whose part has `hidden` as its [`hidden_share`].
+fn second_look_tolerance(hidden: f64, tolerance: f64) -> f64 {
+    if hidden <= HIDDEN_PART_SHARE {
+        tolerance
+    } else {
+        SHOWN_PART_REFIT_TOLERANCE.min(tolerance)
+    }
+}
+
+/// The screws the second look tries, most hidden first, as
+/// `(hidden share, screw)`: those not fixed whose cheapest fold cost
+/// (`costs[screw]`) lies between `tolerance` and [`WEAK_FOLD_COST`]
+/// (`coverage[screw][configuration]`). The most hidden first: folding a
+/// real part into a screw that only hides a face could be as cheap once
+/// trained (each then shows one configuration), but not the other way
+/// round first.
+fn second_look_suspects(
+    costs: &[f64],
+    coverage: &[Vec<f64>],
+    fixed: &[bool],
+    tolerance: f64,
+) -> Vec<(f64, usize)> {
+    let mut suspects: Vec<(f64, usize)> = (0..fixed.len().min(coverage.len()))
+        .filter(|&j| {
+            let c = costs.get(j).copied().unwrap_or(f64::INFINITY);
+            !fixed[j] && c > tolerance && c < WEAK_FOLD_COST
+        })
+        .map(|j| (hidden_share(&coverage[j]), j))
+        .collect();
+    suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    suspects
+}
+
 /// How hidden a part is: its smallest coverage over the configurations as
 /// a share of its largest (0 for a part out of sight in some
 /// configuration, as a screw that only hides a face carries it).
@@ -864,7 +921,40 @@ pub fn first_non_finite_parameter(model: &Model) -> Option<&'static str> {
 
 #[cfg(test)]
 mod tests {
-    use super::{MAX_HIDDEN_SHARE_INTO_BASE, hidden_share, start_seed};
+    use super::{
+        HIDDEN_PART_SHARE, MAX_HIDDEN_SHARE_INTO_BASE, SHOWN_PART_REFIT_TOLERANCE, hidden_share,
+        second_look_suspects, second_look_tolerance, start_seed,
+    };
+
+    #[test]
+    fn the_second_look_tries_weak_screws_most_hidden_first() {
+        let coverage = vec![
+            vec![0.02, 0.01, 0.015],  // shown everywhere, as a small drawer
+            vec![0.03, 0.0005, 0.02], // hidden in one configuration
+            vec![0.04, 0.0, 0.02],    // hidden, but clearly needed
+            vec![0.03, 0.0, 0.01],    // hidden and weak, but fixed
+            vec![0.03, 0.0, 0.01],    // hidden, cheap enough for the search
+            vec![0.02, 0.001, 0.01],  // all but hidden there
+        ];
+        let costs = [0.2, 0.3, 0.9, 0.3, 0.1, 0.2];
+        let fixed = [false, false, false, true, false, false];
+        let s = second_look_suspects(&costs, &coverage, &fixed, 0.15);
+        let order: Vec<usize> = s.iter().map(|&(_, j)| j).collect();
+        assert_eq!(order, vec![1, 5, 0], "{s:?}");
+        assert!(s[1].0 <= HIDDEN_PART_SHARE && s[2].0 > HIDDEN_PART_SHARE);
+        // The measured cases the thresholds separate: the hidden slides
+        // folded right and the cabinet-5 drawers folded wrongly; the
+        // dresser's extra screws and those drawers after training.
+        const { assert!(0.05 < HIDDEN_PART_SHARE && HIDDEN_PART_SHARE < 0.098) };
+        const { assert!(0.02 < SHOWN_PART_REFIT_TOLERANCE && SHOWN_PART_REFIT_TOLERANCE < 0.08) };
+        assert!(second_look_suspects(&[], &[], &[], 0.15).is_empty());
+        assert_eq!(second_look_tolerance(s[0].0, 0.15), 0.15);
+        assert_eq!(
+            second_look_tolerance(s[2].0, 0.15),
+            SHOWN_PART_REFIT_TOLERANCE
+        );
+        assert_eq!(second_look_tolerance(s[2].0, 0.01), 0.01);
+    }
 
     #[test]
     fn a_part_out_of_sight_in_one_configuration_has_a_hidden_share_of_zero() {

@@ -217,9 +217,9 @@ impl<'a> FoldViews<'a> {
 }
 
 impl FoldViews<'_> {
-    /// How much each screw's part shows in each configuration: the sum of
-    /// its blending weights over every [`COARSE_VIEW_STRIDE`]-th fold view
-    /// (visible pixels), `[screw][configuration]`.
+    /// How much each screw's part shows in each configuration: the mean
+    /// share of the image its blending weights cover over every
+    /// [`COARSE_VIEW_STRIDE`]-th fold view, `[screw][configuration]`.
     pub(crate) fn part_coverage(
         &self,
         model: &Model,
@@ -228,6 +228,7 @@ impl FoldViews<'_> {
     ) -> Result<Vec<Vec<f64>>, RenderError> {
         let ns = model.screws.len();
         let mut out = vec![vec![0.0; model.n_configs()]; ns];
+        let mut counted = vec![0.0f64; model.n_configs()];
         let mut replicated: Option<(usize, screwsplat_render::Gaussians)> = None;
         let (mut seen, mut last) = (0usize, usize::MAX);
         for (ci, fi, _) in &self.views {
@@ -251,6 +252,7 @@ impl FoldViews<'_> {
             let cam = self.dataset.configurations[*ci].frames[*fi].camera;
             let img = CpuBackend.forward(gs, &cam, raster)?.images;
             let n = img.width as usize * img.height as usize;
+            counted[*ci] += n as f64;
             if let Some(w) = img.label_weights {
                 for (j, o) in out.iter_mut().enumerate() {
                     o[*ci] += w[(j + 1) * n..(j + 2) * n]
@@ -258,6 +260,11 @@ impl FoldViews<'_> {
                         .map(|&v| v as f64)
                         .sum::<f64>();
                 }
+            }
+        }
+        for o in &mut out {
+            for (v, &c) in o.iter_mut().zip(&counted) {
+                *v /= c.max(1.0);
             }
         }
         Ok(out)
@@ -610,6 +617,26 @@ pub struct FoldSearch {
     /// the search's time goes.
     #[serde(default)]
     pub searched_passes: u64,
+    /// Every weak screw the second look trained folds for, in order.
+    #[serde(default)]
+    pub second_look: Vec<SecondLook>,
+}
+
+/// One weak screw that the second look measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SecondLook {
+    /// Index of the screw at the time.
+    pub screw: usize,
+    /// Its part's smallest coverage over the configurations as a share of
+    /// its largest.
+    pub hidden_share: f64,
+    /// Mean share of the image its part covers, over the configurations.
+    pub part_share: f64,
+    /// Relative loss increase of its cheapest trained fold over the
+    /// trained unfolded model; infinite when no fold was possible.
+    pub cost: f64,
+    /// Whether that fold was applied.
+    pub folded: bool,
 }
 
 /// The cheapest fold over all screws (its loss on every view, the screw,
