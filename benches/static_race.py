@@ -9,8 +9,10 @@ the Gaussian count fixed (no densification) and run the same number of
 steps with SH degree 3 (raised every 1000 steps), D-SSIM weight 0.2 and the
 full resolution from the first step. Every 8th view is held out of both
 (OpenSplat gets a copy of the scene without them), and both outputs are
-scored by the same renderer on those views (`screwsplat splat --iterations
-0`), so PSNR differences are the trainers', not the renderers'.
+scored by the same code on those views (ours at the end of its run,
+OpenSplat's PLY by `screwsplat splat --iterations 0`, which gives our own
+PLY the in-run figure), so PSNR differences are the trainers', not the
+renderers'.
 
 Seconds per step are wall-clock over steps WINDOW..STEPS (our train log,
 OpenSplat's timestamped `Step N` lines), peak memory is the process's

@@ -46,10 +46,10 @@ pub struct SplatArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Initial number of Gaussians (random in the initial cube).
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = 10_000, value_parser = crate::args::count(1, usize::MAX))]
     init_gaussians: usize,
     /// Initial Gaussians are uniform in [-e, e]^3.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = screwsplat_train::config::positive_f32)]
     init_extent: f32,
     /// Highest SH degree.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(0..=3))]
@@ -71,7 +71,7 @@ pub struct SplatArgs {
     #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..))]
     opacity_reset_every: u64,
     /// Weight of D-SSIM in the image loss.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, value_parser = screwsplat_train::config::unit_f32)]
     lambda_dssim: f32,
     /// Write a checkpoint every this many steps.
     #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..))]
@@ -204,9 +204,6 @@ fn held_out(
 
 /// Runs `screwsplat splat`.
 pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
-    if a.lambda_dssim.is_nan() || !(0.0..=1.0).contains(&a.lambda_dssim) {
-        bail!("--lambda-dssim {}: must lie in [0, 1]", a.lambda_dssim);
-    }
     let ds = read_dataset(&a.dataset)?;
     crate::warn_about(&ds);
     let c = pick(&ds, a.config.as_deref())?;
@@ -220,9 +217,12 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
         test_views: held.iter().map(|&i| c.frames[i].name.clone()).collect(),
     };
     let split_path = a.out.join(SPLIT_FILE);
-    if a.resume && !a.force {
+    // A resumed run keeps its views: a finished run is checked against the
+    // split written when it finished, an unfinished one by the fit, whose
+    // checkpoint records the training views it was given.
+    if a.resume && !a.force && split_path.exists() {
         let text = std::fs::read_to_string(&split_path)
-            .with_context(|| format!("cannot resume: {} is missing", split_path.display()))?;
+            .with_context(|| format!("cannot read {}", split_path.display()))?;
         let saved: Split = serde_json::from_str(&text)
             .with_context(|| format!("cannot read {}", split_path.display()))?;
         if saved != want {
@@ -236,17 +236,6 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
                 split_path.display()
             );
         }
-    } else if !a.force && a.out.join("config.json").exists() {
-        bail!(
-            "{} already holds a run (use --resume to continue it or --force to start over)",
-            a.out.display()
-        );
-    } else {
-        std::fs::create_dir_all(&a.out)
-            .with_context(|| format!("cannot create {}", a.out.display()))?;
-        let json = serde_json::to_vec_pretty(&want)?;
-        screwsplat_files::write_atomic(&split_path, &json)
-            .with_context(|| format!("cannot write {}", split_path.display()))?;
     }
     let one = Dataset {
         source: ds.source.clone(),
@@ -282,6 +271,9 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
         init,
         given,
     )?;
+    let json = serde_json::to_vec_pretty(&want)?;
+    screwsplat_files::write_atomic(&split_path, &json)
+        .with_context(|| format!("cannot write {}", split_path.display()))?;
     let paths = RunPaths::new(&a.out);
     let (model, _) = screwsplat_model::load_model(&paths.model)
         .with_context(|| format!("cannot read {}", paths.model.display()))?;

@@ -292,8 +292,8 @@ impl TrainConfig {
             prismatic_screws: 0,
             reinit_at: Vec::new(),
             // Past the last step: never reached.
-            screw_prune_at: iterations + 1,
-            select_at: iterations + 1,
+            screw_prune_at: iterations.saturating_add(1),
+            select_at: iterations.saturating_add(1),
             starts: 1,
             propose_screws: false,
             fold_tolerance: 0.0,
@@ -380,7 +380,8 @@ fn non_negative_f32(s: &str) -> Result<f32, String> {
 }
 
 /// A number in `[0, 1]`: a weight or a probability.
-fn unit_f32(s: &str) -> Result<f32, String> {
+/// Parses a flag value in `[0, 1]`.
+pub fn unit_f32(s: &str) -> Result<f32, String> {
     let v: f32 = s
         .parse()
         .map_err(|e| format!("{s:?} is not a number: {e}"))?;
@@ -396,7 +397,8 @@ fn in_unit(v: f32) -> Result<f32, String> {
 }
 
 /// A finite number above zero: a size, a threshold or a rate factor.
-fn positive_f32(s: &str) -> Result<f32, String> {
+/// Parses a finite flag value above 0.
+pub fn positive_f32(s: &str) -> Result<f32, String> {
     let v: f32 = s
         .parse()
         .map_err(|e| format!("{s:?} is not a number: {e}"))?;

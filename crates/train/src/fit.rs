@@ -651,8 +651,9 @@ impl<'a> Trainer<'a> {
             for (hidden, j) in suspects {
                 // Only a screw whose part some configuration all but hides
                 // may go to the base: the Blender cabinet's door (a share
-                // of 0.21) cost 11 % there after the refit, within the
-                // tolerance, while the spurious slides folded so had 0.004.
+                // of 0.21) cost 11 % there after the refit, within the 15 %
+                // tolerance that then applied to every share, while the
+                // spurious slides folded so had 0.004.
                 let list = crate::fold::shortlist(
                     &self.model,
                     j,
@@ -674,8 +675,9 @@ impl<'a> Trainer<'a> {
                 let share = coverage[j].iter().sum::<f64>() / coverage[j].len().max(1) as f64;
                 let cost = best
                     .as_ref()
-                    .map_or(f64::INFINITY, |b| b.0 / before.max(1e-12) - 1.0);
-                let fold = cost <= second_look_tolerance(hidden, cfg.tolerance);
+                    .map(|b| b.0 / before.max(1e-12) - 1.0)
+                    .filter(|c| c.is_finite());
+                let fold = cost.is_some_and(|c| c <= second_look_tolerance(hidden, cfg.tolerance));
                 self.folds.second_look.push(crate::fold::SecondLook {
                     screw: j,
                     hidden_share: hidden,

@@ -633,8 +633,9 @@ pub struct SecondLook {
     /// Mean share of the image its part covers, over the configurations.
     pub part_share: f64,
     /// Relative loss increase of its cheapest trained fold over the
-    /// trained unfolded model; infinite when no fold was possible.
-    pub cost: f64,
+    /// trained unfolded model; `None` when no fold was possible or every
+    /// trained fold diverged.
+    pub cost: Option<f64>,
     /// Whether that fold was applied.
     pub folded: bool,
 }

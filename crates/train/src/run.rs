@@ -32,7 +32,9 @@ pub struct FitOptions {
     /// Stop after this many steps in total (for tests of resuming).
     pub stop_after: Option<u64>,
     /// Start from these Gaussians instead of the random initialisation (a
-    /// point cloud or a previous model); ignored on resume. Their part
+    /// point cloud or a previous model); ignored where a checkpoint is
+    /// resumed (a resume of a run killed before its first checkpoint starts
+    /// from them). Their part
     /// count must be the model's (screws + 1).
     pub init: Option<screwsplat_model::PartGaussians>,
     /// Fields of `config` the user set explicitly (their serde names, as
@@ -205,7 +207,9 @@ fn run_starts<'a>(
             }
             TrainLog::truncate_after(&p.log, t.step).map_err(|e| TrainError::io(&p.log, e))?;
         } else {
-            if let (Some(g), false) = (&opts.init, opts.resume) {
+            // No checkpoint to continue: a resume starts this start as a
+            // new one would, from the given Gaussians too.
+            if let Some(g) = &opts.init {
                 t.replace_gaussians(g.clone())?;
             }
             seed_model(&mut t.model, &for_start(&proposals.items, i));
@@ -619,7 +623,8 @@ fn proposals_for(
 
 /// A fresh single start begins from the given Gaussians, if any.
 fn init_gaussians(t: &mut Trainer<'_>, opts: &FitOptions) -> Result<(), TrainError> {
-    if let (Some(g), false) = (&opts.init, opts.resume) {
+    // Called only where no checkpoint was loaded, resume or not.
+    if let Some(g) = &opts.init {
         t.replace_gaussians(g.clone())?;
     }
     Ok(())
