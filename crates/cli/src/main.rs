@@ -90,22 +90,29 @@ enum Command {
 struct FitArgs {
     /// Dataset folder (any layout `info` reads) with at least two configurations.
     dataset: PathBuf,
+    #[command(flatten)]
+    run: RunFolderArgs,
+    #[command(flatten)]
+    train: TrainConfig,
+}
+
+/// The run folder of `fit` and `splat`, and where its Gaussians start.
+#[derive(clap::Args)]
+pub(crate) struct RunFolderArgs {
     /// Run folder: model, checkpoints, report.json, curves.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Continue the run in --out from its last checkpoint.
     #[arg(long)]
-    resume: bool,
+    pub(crate) resume: bool,
     /// Start over even if --out already holds a run.
     #[arg(long)]
-    force: bool,
+    pub(crate) force: bool,
     /// Start from the Gaussians of this 3DGS PLY file (a point cloud or an
     /// exported model) instead of random ones; part probabilities start
     /// uniform, as in the paper.
     #[arg(long)]
-    init_ply: Option<PathBuf>,
-    #[command(flatten)]
-    train: TrainConfig,
+    pub(crate) init_ply: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -235,7 +242,7 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
         Command::Fit(a) => {
             let ds = read_dataset(&a.dataset)?;
             warn_about(&ds);
-            let init = match &a.init_ply {
+            let init = match &a.run.init_ply {
                 None => None,
                 Some(p) => {
                     let screws = match a.train.spawn {
@@ -258,10 +265,10 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
             let rep = fit_dataset(
                 &ds,
                 &a.dataset,
-                &a.out,
+                &a.run.out,
                 a.train.clone(),
-                a.resume,
-                a.force,
+                a.run.resume,
+                a.run.force,
                 cli.quiet,
                 init,
                 given,

@@ -21,22 +21,13 @@ pub struct SplatArgs {
     /// The configuration to fit: its name or its index (default: the first).
     #[arg(long)]
     config: Option<String>,
-    /// Run folder: point_cloud.ply, model, checkpoints, report.json.
-    #[arg(long)]
-    out: PathBuf,
     /// Hold out every this-many-th view of the configuration for PSNR and
     /// SSIM (the 3DGS convention is 8); 0 trains on every view.
     #[arg(long, default_value_t = 8)]
     test_every: usize,
-    /// Continue the run in --out from its last checkpoint.
-    #[arg(long)]
-    resume: bool,
-    /// Start over even if --out already holds a run.
-    #[arg(long)]
-    force: bool,
-    /// Start from the Gaussians of this 3DGS PLY file instead of random ones.
-    #[arg(long)]
-    init_ply: Option<PathBuf>,
+    /// The run folder (it also gets point_cloud.ply) and the start.
+    #[command(flatten)]
+    run: crate::RunFolderArgs,
     /// Optimisation steps; 0 with --init-ply measures that PLY on the
     /// held-out views as it is (another trainer's output, say) and writes
     /// nothing.
@@ -137,11 +128,8 @@ fn pick<'a>(ds: &'a Dataset, which: Option<&str>) -> Result<&'a Configuration> {
 /// Splits `c`'s views into training and held-out ones: every
 /// `test_every`-th view (the 1st, the (n+1)-th, ...) is held out.
 fn split(c: &Configuration, test_every: usize) -> Result<(Configuration, Vec<usize>)> {
-    let held: Vec<usize> = if test_every == 0 {
-        Vec::new()
-    } else {
-        (0..c.frames.len()).step_by(test_every).collect()
-    };
+    let is_held = |i: usize| test_every > 0 && i.is_multiple_of(test_every);
+    let held: Vec<usize> = (0..c.frames.len()).filter(|&i| is_held(i)).collect();
     let train = Configuration {
         name: c.name.clone(),
         values: c.values.clone(),
@@ -149,7 +137,7 @@ fn split(c: &Configuration, test_every: usize) -> Result<(Configuration, Vec<usi
             .frames
             .iter()
             .enumerate()
-            .filter(|(i, _)| !held.contains(i))
+            .filter(|&(i, _)| !is_held(i))
             .map(|(_, f)| f.clone())
             .collect(),
     };
@@ -216,11 +204,11 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
         test_every: a.test_every,
         test_views: held.iter().map(|&i| c.frames[i].name.clone()).collect(),
     };
-    let split_path = a.out.join(SPLIT_FILE);
+    let split_path = a.run.out.join(SPLIT_FILE);
     // A resumed run keeps its views: a finished run is checked against the
     // split written when it finished, an unfinished one by the fit, whose
     // checkpoint records the training views it was given.
-    if a.resume && !a.force && split_path.exists() {
+    if a.run.resume && !a.run.force && split_path.exists() {
         let text = std::fs::read_to_string(&split_path)
             .with_context(|| format!("cannot read {}", split_path.display()))?;
         let saved: Split = serde_json::from_str(&text)
@@ -237,14 +225,8 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
             );
         }
     }
-    let one = Dataset {
-        source: ds.source.clone(),
-        format: ds.format,
-        configurations: vec![train],
-        eval: Vec::new(),
-        ground_truth: None,
-    };
-    let init = match &a.init_ply {
+    let one = ds.with_only(train);
+    let init = match &a.run.init_ply {
         None => None,
         Some(p) => {
             use screwsplat_model::splats::{ImportOptions, Parts, import_ply};
@@ -263,10 +245,10 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
     let mut rep = crate::fit_dataset(
         &one,
         &a.dataset,
-        &a.out,
+        &a.run.out,
         train_config(a),
-        a.resume,
-        a.force,
+        a.run.resume,
+        a.run.force,
         quiet,
         init,
         given,
@@ -274,7 +256,7 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
     let json = serde_json::to_vec_pretty(&want)?;
     screwsplat_files::write_atomic(&split_path, &json)
         .with_context(|| format!("cannot write {}", split_path.display()))?;
-    let paths = RunPaths::new(&a.out);
+    let paths = RunPaths::new(&a.run.out);
     let (model, _) = screwsplat_model::load_model(&paths.model)
         .with_context(|| format!("cannot read {}", paths.model.display()))?;
     let test: Vec<&screwsplat_data::Frame> = held.iter().map(|&i| &c.frames[i]).collect();
@@ -294,7 +276,7 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
         seconds_per_step: rep.seconds / rep.iterations.max(1) as f64,
     };
     write_report(&paths, &mut rep, &measured)?;
-    let ply = a.out.join(PLY_FILE);
+    let ply = a.run.out.join(PLY_FILE);
     let n = screwsplat_export::write_model_ply(&ply, &model, &[], Selection::Whole)
         .with_context(|| format!("cannot write {}", ply.display()))?;
     println!(
@@ -315,7 +297,7 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
 /// `--iterations 0`: the held-out PSNR and SSIM of the --init-ply
 /// Gaussians as they are.
 fn measure_only(a: &SplatArgs, c: &Configuration, held: &[usize]) -> Result<()> {
-    let Some(p) = &a.init_ply else {
+    let Some(p) = &a.run.init_ply else {
         bail!("--iterations 0 trains nothing: give --init-ply FILE to measure that PLY");
     };
     if held.is_empty() {
@@ -328,7 +310,7 @@ fn measure_only(a: &SplatArgs, c: &Configuration, held: &[usize]) -> Result<()> 
     };
     let gaussians = import_ply(p, &Parts::Uniform, &opts)
         .with_context(|| format!("cannot read {}", p.display()))?;
-    let sh_degree = (gaussians.sh_coeffs as f64).sqrt().round() as u32 - 1;
+    let sh_degree = ((gaussians.sh_coeffs as f64).sqrt().round() as u32).saturating_sub(1);
     let mut model = screwsplat_model::Model::init(0, 0.5, 0, 0, 1, gaussians.sh_coeffs, 0);
     model.gaussians = gaussians;
     model.sh_degree = sh_degree;

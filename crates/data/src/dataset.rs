@@ -141,6 +141,19 @@ pub struct Dataset {
 pub const SAME_VALUE_TOLERANCE: f64 = 1e-5;
 
 impl Dataset {
+    /// A dataset from the same source with `c` as its one training
+    /// configuration, and no evaluation configurations or ground truth:
+    /// what a static fit of one configuration trains on.
+    pub fn with_only(&self, c: Configuration) -> Dataset {
+        Dataset {
+            source: self.source.clone(),
+            format: self.format,
+            configurations: vec![c],
+            eval: Vec::new(),
+            ground_truth: None,
+        }
+    }
+
     /// Total number of training frames.
     pub fn frame_count(&self) -> usize {
         self.configurations.iter().map(|c| c.frames.len()).sum()

@@ -226,27 +226,12 @@ fn splat_cloud(
     steps: u64,
     report: &mut dyn FnMut(&Trainer<'_>, f32, f32),
 ) -> Result<Vec<(DVec3, f64)>, TrainError> {
-    let one = Dataset {
-        source: dataset.source.clone(),
-        format: dataset.format,
-        configurations: vec![c.clone()],
-        eval: Vec::new(),
-        ground_truth: None,
-    };
+    let one = dataset.with_only(c.clone());
     let cfg = TrainConfig {
         iterations: Some(steps),
-        revolute_screws: 0,
-        prismatic_screws: 0,
-        spawn: None,
-        starts: 1,
-        fold_tolerance: 0.0,
-        split_parts: false,
-        retype_slides: false,
-        audit_values: false,
-        refit_steps: 0,
-        joint_refine: false,
         ..config.clone()
-    };
+    }
+    .into_static();
     let mut t = Trainer::new(&one, cfg)?;
     t.schedule = Schedule {
         iterations: steps,
