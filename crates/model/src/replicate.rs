@@ -43,6 +43,9 @@ use screwsplat_render::{Gaussians, Gradients, Labels, sh_coeffs_for_degree};
 /// reproducible.
 const CHUNK: usize = 1024;
 
+/// SH floats of one Gaussian at degree 3 (16 coefficients, RGB).
+const MAX_SH_FLOATS: usize = 48;
+
 /// Row-major identity, the SH frame of copies that do not rotate.
 const IDENTITY9: [f32; 9] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
 
@@ -569,7 +572,12 @@ pub fn backward(
                 let mut gq = [0.0f32; 4];
                 let mut gls = [0.0f32; 3];
                 let mut go = 0.0f32;
-                let gsh = &mut d_sh[k * stride_in..k * stride_in + stride_out];
+                // Summed on the stack and stored once: a first read of the
+                // freshly zeroed output would map the shared zero page, and
+                // the write after it would then fault again and flush the
+                // other threads' TLBs (a third of a two-thread step).
+                let mut gsh = [0.0f32; MAX_SH_FLOATS];
+                let gsh = &mut gsh[..stride_out];
                 for r in off[i] as usize..off[i + 1] as usize {
                     let p = map.part[r] as usize;
                     let gmr = grads.means[r];
@@ -627,6 +635,7 @@ pub fn backward(
                         *d += s;
                     }
                 }
+                d_sh[k * stride_in..k * stride_in + stride_out].copy_from_slice(gsh);
                 d_mean[k] = gm;
                 d_quat[k] = gq;
                 d_ls[k] = gls;
