@@ -14,6 +14,7 @@
 use crate::error::RenderError;
 use rayon::prelude::*;
 use std::ops::{Add, Div, Mul, Sub};
+use std::sync::Mutex;
 
 /// SSIM constant `(0.01 * L)^2` for a dynamic range `L = 1`.
 pub const SSIM_C1: f64 = 0.01 * 0.01;
@@ -29,6 +30,7 @@ pub const DEFAULT_LAMBDA: f32 = 0.2;
 /// Scalar type the loss is written for (f32 in training, f64 in checks).
 pub trait Real:
     Copy
+    + 'static
     + Send
     + Sync
     + PartialOrd
@@ -44,9 +46,15 @@ pub trait Real:
     fn to_f64(self) -> f64;
     /// Whether the value is finite.
     fn finite(self) -> bool;
+    /// The planes kept between calls of this precision (see [`take`]).
+    fn pool() -> &'static Mutex<Vec<Vec<Self>>>;
 }
 
 impl Real for f32 {
+    fn pool() -> &'static Mutex<Vec<Vec<Self>>> {
+        static POOL: Mutex<Vec<Vec<f32>>> = Mutex::new(Vec::new());
+        &POOL
+    }
     fn of(v: f64) -> Self {
         v as f32
     }
@@ -59,6 +67,10 @@ impl Real for f32 {
 }
 
 impl Real for f64 {
+    fn pool() -> &'static Mutex<Vec<Vec<Self>>> {
+        static POOL: Mutex<Vec<Vec<f64>>> = Mutex::new(Vec::new());
+        &POOL
+    }
     fn of(v: f64) -> Self {
         v
     }
@@ -68,6 +80,48 @@ impl Real for f64 {
     fn finite(self) -> bool {
         self.is_finite()
     }
+}
+
+/// Most planes [`take`] keeps for reuse.
+const POOL_MAX: usize = 64;
+
+/// A plane of `len` values from the pool, or a new one. Its contents are
+/// stale: every caller writes all `len` values before reading any. The loss
+/// runs every step on images of one size, and a fresh plane of that size
+/// would be faulted in and zeroed by the kernel again each time (a third
+/// of the loss at 640x480).
+fn take<T: Real>(len: usize) -> Vec<T> {
+    let mut v = T::pool()
+        .lock()
+        .ok()
+        .and_then(|mut p| p.pop())
+        .unwrap_or_default();
+    v.resize(len, T::of(0.0));
+    v
+}
+
+/// Gives planes back to the pool.
+fn give<T: Real>(planes: impl IntoIterator<Item = Vec<T>>) {
+    if let Ok(mut p) = T::pool().lock() {
+        for v in planes {
+            if p.len() >= POOL_MAX {
+                break;
+            }
+            p.push(v);
+        }
+    }
+}
+
+/// A pooled plane filled from `values` (exactly `len` of them).
+fn take_from<T: Real>(len: usize, values: impl Iterator<Item = T>) -> Vec<T> {
+    let mut v = take(len);
+    let mut written = 0;
+    for (d, x) in v.iter_mut().zip(values) {
+        *d = x;
+        written += 1;
+    }
+    debug_assert_eq!(written, len);
+    v
 }
 
 /// The normalised 11-tap window of 3DGS.
@@ -80,17 +134,13 @@ fn window<T: Real>() -> [T; SSIM_WINDOW] {
     raw.map(|v| T::of(v / sum))
 }
 
-/// `out += k * src`. A separate function so that the slices' no-alias
-/// guarantee survives inlining and the loop vectorises without run-time
-/// overlap checks.
-#[inline(always)]
-fn axpy<T: Real>(out: &mut [T], src: &[T], k: T) {
-    for (o, &p) in out.iter_mut().zip(src) {
-        *o = *o + k * p;
-    }
-}
-
 /// Zero-padded separable "same" filtering of a `w x h` plane.
+///
+/// Each output value is summed in a register over the 11 taps, in tap
+/// order, and stored once: per 8 lanes one store instead of eleven. The
+/// input is padded with zeros (columns, then rows of the horizontal pass),
+/// so every output has all 11 taps; a padded tap adds an exact zero, so the
+/// sums are those of skipping it.
 #[inline(always)]
 fn filter<T: Real>(
     src: &[T],
@@ -103,23 +153,39 @@ fn filter<T: Real>(
     let k = window::<T>();
     let r = SSIM_WINDOW / 2;
     let zero = T::of(0.0);
-    tmp.clear();
-    tmp.resize(w * h, zero);
+    // Horizontal pass into rows r..r + h of tmp; r zero rows above and below.
+    tmp.resize(w * (h + 2 * r), zero);
+    tmp[..r * w].fill(zero);
+    tmp[(r + h) * w..].fill(zero);
     pad.clear();
     pad.resize(w + 2 * r, zero);
-    for (row, s) in tmp.chunks_exact_mut(w).zip(src.chunks_exact(w)) {
+    for (row, s) in tmp[r * w..(r + h) * w]
+        .chunks_exact_mut(w)
+        .zip(src.chunks_exact(w))
+    {
         pad[r..r + w].copy_from_slice(s);
-        for (j, &kj) in k.iter().enumerate() {
-            axpy(row, &pad[j..j + w], kj);
-        }
+        taps_row(row, pad, 1, &k);
     }
-    out.fill(zero);
+    // Vertical pass: tap j of output row y is row y + j of tmp.
     for (y, row) in out.chunks_exact_mut(w).enumerate() {
-        let lo = y.saturating_sub(r);
-        let hi = (y + r + 1).min(h);
-        for sy in lo..hi {
-            axpy(row, &tmp[sy * w..(sy + 1) * w], k[sy + r - y]);
+        taps_row(row, &tmp[y * w..(y + 2 * r + 1) * w], w, &k);
+    }
+}
+
+/// `out[x] = sum_j k[j] src[x + j * stride]` with the sum in tap order.
+/// A separate function so that the slices' no-alias guarantee survives
+/// inlining and the loop over `x` vectorises.
+#[inline(always)]
+fn taps_row<T: Real>(out: &mut [T], src: &[T], stride: usize, k: &[T; SSIM_WINDOW]) {
+    let n = out.len();
+    assert!(src.len() >= n + (SSIM_WINDOW - 1) * stride);
+    let taps: [&[T]; SSIM_WINDOW] = std::array::from_fn(|j| &src[j * stride..j * stride + n]);
+    for (x, o) in out.iter_mut().enumerate() {
+        let mut acc = T::of(0.0);
+        for j in 0..SSIM_WINDOW {
+            acc = acc + k[j] * taps[j][x];
         }
+        *o = acc;
     }
 }
 
@@ -152,7 +218,7 @@ fn check_one<T: Real>(
 }
 
 fn planes<T: Real>(img: &[T], w: usize, h: usize) -> [Vec<T>; 3] {
-    std::array::from_fn(|c| (0..w * h).map(|i| img[i * 3 + c]).collect())
+    std::array::from_fn(|c| take_from(w * h, (0..w * h).map(|i| img[i * 3 + c])))
 }
 
 /// Whether the AVX2 builds of the loops below can run.
@@ -167,9 +233,10 @@ fn has_avx2() -> bool {
 
 #[inline(always)]
 fn filtered_impl<T: Real>(src: &[T], w: usize, h: usize) -> Vec<T> {
-    let mut out = vec![T::of(0.0); w * h];
-    let (mut tmp, mut pad) = (Vec::new(), Vec::new());
+    let mut out = take(w * h);
+    let (mut tmp, mut pad) = (take(w * (h + SSIM_WINDOW - 1)), Vec::new());
     filter(src, w, h, &mut out, &mut tmp, &mut pad);
+    give([tmp]);
     out
 }
 
@@ -208,52 +275,68 @@ fn ssim_sum<T: Real>(
         .map(|job| {
             let (c, kind) = (job / 5, job % 5);
             let (x, y) = (&xs[c], &ys[c]);
-            let prod = |a: &[T], b: &[T]| a.iter().zip(b).map(|(&p, &q)| p * q).collect::<Vec<T>>();
+            let filtered_prod = |a: &[T], b: &[T]| {
+                let prod = take_from(n, a.iter().zip(b).map(|(&p, &q)| p * q));
+                let out = filtered(&prod, w, h);
+                give([prod]);
+                out
+            };
             match kind {
                 0 => filtered(x, w, h),
                 1 => filtered(y, w, h),
-                2 => filtered(&prod(x, x), w, h),
-                3 => filtered(&prod(y, y), w, h),
-                _ => filtered(&prod(x, y), w, h),
+                2 => filtered_prod(x, x),
+                3 => filtered_prod(y, y),
+                _ => filtered_prod(x, y),
             }
         })
         .collect();
     let refs: Vec<&[T]> = maps.iter().map(Vec::as_slice).collect();
+    if !with_grad {
+        let total = ssim_total(&refs, w, h);
+        drop(refs);
+        give(maps);
+        return (total, None);
+    }
     let two = T::of(2.0);
     let zero = T::of(0.0);
-    // Gradient coefficients per pixel: ds/dE[x], ds/dE[x^2], ds/dE[xy].
-    let len = if with_grad { 3 * n } else { 0 };
-    let (mut g_mu, mut g_11, mut g_12) = (vec![zero; len], vec![zero; len], vec![zero; len]);
-    let row_sums: Vec<T> = if with_grad {
-        g_mu.par_chunks_mut(w)
-            .zip(g_11.par_chunks_mut(w))
-            .zip(g_12.par_chunks_mut(w))
-            .enumerate()
-            .map(|(r, ((gm, g1), g2))| ssim_row(&refs, r / h, (r % h) * w, w, Some((gm, g1, g2))))
-            .collect()
-    } else {
-        return (ssim_total(&refs, w, h), None);
-    };
+    // Gradient coefficients per channel and pixel: ds/dE[x], ds/dE[x^2],
+    // ds/dE[xy].
+    let mut coeffs: Vec<[Vec<T>; 3]> = (0..3).map(|_| [take(n), take(n), take(n)]).collect();
+    // Row sums in channel-major row order, added in that fixed order.
+    let row_sums: Vec<T> = coeffs
+        .par_iter_mut()
+        .enumerate()
+        .flat_map(|(c, [gm, g1, g2])| {
+            let refs = &refs;
+            gm.par_chunks_mut(w)
+                .zip(g1.par_chunks_mut(w))
+                .zip(g2.par_chunks_mut(w))
+                .enumerate()
+                .map(move |(y, ((gm, g1), g2))| ssim_row(refs, c, y * w, w, Some((gm, g1, g2))))
+        })
+        .collect();
     let total = row_sums.into_iter().fold(zero, |a, v| a + v);
     drop(refs);
-    drop(maps);
-    let coeffs = [&g_mu, &g_11, &g_12];
+    give(maps);
     let k: Vec<Vec<T>> = (0..9)
         .into_par_iter()
         .map(|job| {
             let (c, kind) = (job / 3, job % 3);
-            filtered(&coeffs[kind][c * n..(c + 1) * n], w, h)
+            filtered(&coeffs[c][kind], w, h)
         })
         .collect();
+    give(coeffs.into_iter().flatten());
     let grads: Vec<Vec<T>> = (0..3)
         .into_par_iter()
         .map(|c| {
             let (k_mu, k_11, k_12) = (&k[c * 3], &k[c * 3 + 1], &k[c * 3 + 2]);
-            (0..n)
-                .map(|i| k_mu[i] + two * xs[c][i] * k_11[i] + ys[c][i] * k_12[i])
-                .collect::<Vec<T>>()
+            take_from(
+                n,
+                (0..n).map(|i| k_mu[i] + two * xs[c][i] * k_11[i] + ys[c][i] * k_12[i]),
+            )
         })
         .collect();
+    give(k);
     let grads: [Vec<T>; 3] = grads.try_into().unwrap_or_else(|_| unreachable!());
     (total, Some(grads))
 }
@@ -287,7 +370,11 @@ fn ssim_row_impl<T: Real>(
         let (c1, c2) = (T::of(SSIM_C1), T::of(SSIM_C2));
         let two = T::of(2.0);
         let zero = T::of(0.0);
-        let terms = |i: usize| {
+        // A function, not a closure, so that it is inlined into the AVX2
+        // build and the row loops vectorise.
+        #[inline(always)]
+        fn terms_at<T: Real>(m: &[&[T]], i: usize, c1: T, c2: T) -> (T, T, T, T, T, T) {
+            let two = T::of(2.0);
             let (u1, u2) = (m[0][i], m[1][i]);
             let s1 = m[2][i] - u1 * u1;
             let s2 = m[3][i] - u2 * u2;
@@ -297,7 +384,8 @@ fn ssim_row_impl<T: Real>(
             let b1 = u1 * u1 + u2 * u2 + c1;
             let b2 = s1 + s2 + c2;
             (u1, u2, a1, a2, b1, b2)
-        };
+        }
+        let terms = |i: usize| terms_at(m, i, c1, c2);
         let mut sum = zero;
         match grad {
             None => {
@@ -369,6 +457,8 @@ fn loss_generic<T: Real>(
     let xs = planes(render, w, h);
     let ys = planes(target, w, h);
     let (ssim_total, ssim_grad) = ssim_sum(&xs, &ys, w, h, with_grad);
+    give(xs);
+    give(ys);
     let l1_sum: T = render
         .iter()
         .zip(target)
@@ -396,6 +486,7 @@ fn loss_generic<T: Real>(
                 grad[i * 3 + c] = l1w * sign - sw * sg[c][i];
             }
         }
+        give(sg);
     }
     Ok((loss, grad))
 }
@@ -431,6 +522,8 @@ pub fn ssim(a: &[f32], b: &[f32], w: usize, h: usize) -> Result<f32, RenderError
     check(a, b, w, h)?;
     let (xs, ys) = (planes(a, w, h), planes(b, w, h));
     let total = ssim_sum(&xs, &ys, w, h, false).0.to_f64();
+    give(xs);
+    give(ys);
     Ok((total / (3 * w * h) as f64) as f32)
 }
 
@@ -476,12 +569,16 @@ pub fn ssim_to(a: &[f32], target: &SsimTarget) -> Result<f32, RenderError> {
         .map(|job| {
             let (c, kind) = (job / 3, job % 3);
             let (x, y) = (&xs[c], &target.planes[c]);
-            let prod =
-                |p: &[f32], q: &[f32]| p.iter().zip(q).map(|(&u, &v)| u * v).collect::<Vec<f32>>();
+            let filtered_prod = |p: &[f32], q: &[f32]| {
+                let prod = take_from(w * h, p.iter().zip(q).map(|(&u, &v)| u * v));
+                let out = filtered(&prod, w, h);
+                give([prod]);
+                out
+            };
             match kind {
                 0 => filtered(x, w, h),
-                1 => filtered(&prod(x, x), w, h),
-                _ => filtered(&prod(x, y), w, h),
+                1 => filtered_prod(x, x),
+                _ => filtered_prod(x, y),
             }
         })
         .collect();
@@ -493,6 +590,9 @@ pub fn ssim_to(a: &[f32], target: &SsimTarget) -> Result<f32, RenderError> {
         .flat_map(|(m, o)| [&o[0][..], &m[0][..], &o[1][..], &m[1][..], &o[2][..]])
         .collect();
     let total = ssim_total(&maps, w, h).to_f64();
+    drop(maps);
+    give(own);
+    give(xs);
     Ok((total / (3 * w * h) as f64) as f32)
 }
 
