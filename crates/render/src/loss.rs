@@ -201,6 +201,14 @@ fn check_one<T: Real>(
     h: usize,
 ) -> Result<(), RenderError> {
     let n = w * h * 3;
+    if n == 0 {
+        // The filters work in rows of `w`: an empty image has none.
+        return Err(RenderError::ImageSize {
+            name,
+            expected: 3,
+            got: img.len(),
+        });
+    }
     if img.len() != n {
         return Err(RenderError::ImageSize {
             name,

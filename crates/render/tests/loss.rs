@@ -158,6 +158,15 @@ fn rejects_bad_images() {
         loss_and_grad(&a, &b[..10], 4, 4, 0.2),
         Err(RenderError::ImageSize { .. })
     ));
+    // An image without pixels, whatever its claimed width.
+    for (w, h) in [(0, 0), (0, 4), (4, 0)] {
+        assert!(matches!(
+            loss_and_grad(&[], &[], w, h, 0.2),
+            Err(RenderError::ImageSize { expected: 3, .. })
+        ));
+        assert!(ssim(&[], &[], w, h).is_err());
+        assert!(SsimTarget::new(&[], w, h).is_err());
+    }
     b[7] = f32::NAN;
     assert_eq!(
         loss_and_grad(&a, &b, 4, 4, 0.2).unwrap_err(),

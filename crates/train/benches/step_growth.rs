@@ -111,8 +111,10 @@ fn main() {
         .collect();
     table("By Gaussians (160x120, 16 screws):", &cols, &rows);
 
-    // Past about 24 screws a fresh model renders nothing: every replica's
-    // opacity share (a uniform part probability) falls below the alpha cut.
+    // A fresh model gives each of a Gaussian's 1 + S copies an equal part
+    // probability: past 21 screws every screw copy (opacity 0.1, confidence
+    // 0.9) falls below the 1/255 alpha cut, and only the base copies are
+    // drawn, barely.
     let screws = pick(&[(0usize, 0usize), (1, 1), (4, 4), (8, 8), (12, 12)], quick);
     let rows: Vec<_> = screws
         .iter()
