@@ -120,7 +120,8 @@ fn take_from<T: Real>(len: usize, values: impl Iterator<Item = T>) -> Vec<T> {
         *d = x;
         written += 1;
     }
-    debug_assert_eq!(written, len);
+    // A short source would leave stale values behind.
+    assert_eq!(written, len, "a pooled plane was not filled");
     v
 }
 
@@ -265,6 +266,14 @@ fn filtered<T: Real>(src: &[T], w: usize, h: usize) -> Vec<T> {
     filtered_impl(src, w, h)
 }
 
+/// The filtered pointwise product of two planes.
+fn filtered_product<T: Real>(a: &[T], b: &[T], w: usize, h: usize) -> Vec<T> {
+    let prod = take_from(w * h, a.iter().zip(b).map(|(&p, &q)| p * q));
+    let out = filtered(&prod, w, h);
+    give([prod]);
+    out
+}
+
 /// Sum of the SSIM map over all channels and pixels and, with `with_grad`,
 /// d(sum)/d(render) as three planes. The 15 forward and 9 backward
 /// filterings run as independent parallel jobs; row sums are added in a
@@ -283,18 +292,12 @@ fn ssim_sum<T: Real>(
         .map(|job| {
             let (c, kind) = (job / 5, job % 5);
             let (x, y) = (&xs[c], &ys[c]);
-            let filtered_prod = |a: &[T], b: &[T]| {
-                let prod = take_from(n, a.iter().zip(b).map(|(&p, &q)| p * q));
-                let out = filtered(&prod, w, h);
-                give([prod]);
-                out
-            };
             match kind {
                 0 => filtered(x, w, h),
                 1 => filtered(y, w, h),
-                2 => filtered_prod(x, x),
-                3 => filtered_prod(y, y),
-                _ => filtered_prod(x, y),
+                2 => filtered_product(x, x, w, h),
+                3 => filtered_product(y, y, w, h),
+                _ => filtered_product(x, y, w, h),
             }
         })
         .collect();
@@ -577,16 +580,10 @@ pub fn ssim_to(a: &[f32], target: &SsimTarget) -> Result<f32, RenderError> {
         .map(|job| {
             let (c, kind) = (job / 3, job % 3);
             let (x, y) = (&xs[c], &target.planes[c]);
-            let filtered_prod = |p: &[f32], q: &[f32]| {
-                let prod = take_from(w * h, p.iter().zip(q).map(|(&u, &v)| u * v));
-                let out = filtered(&prod, w, h);
-                give([prod]);
-                out
-            };
             match kind {
                 0 => filtered(x, w, h),
-                1 => filtered_prod(x, x),
-                _ => filtered_prod(x, y),
+                1 => filtered_product(x, x, w, h),
+                _ => filtered_product(x, y, w, h),
             }
         })
         .collect();
