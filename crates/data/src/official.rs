@@ -147,13 +147,13 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
         ),
         _ => (scan_train(root)?, scan_eval(root)?),
     };
-    let read_all = |entries: &Vec<ConfigRef>| {
+    let read_all = |entries: &Vec<ConfigRef>, frames: Frames| {
         let mut configs = Vec::new();
         let mut paths = Vec::new();
         let mut samples = Vec::new();
         for (dir, theta) in entries {
             let folder = root.join(dir);
-            let (mut c, s) = read_config_folder(&folder, dir)?;
+            let (mut c, s) = read_config_folder(&folder, dir, frames)?;
             if theta.is_some() {
                 c.values = theta.clone();
             }
@@ -163,11 +163,12 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
         }
         Ok::<_, DataError>((configs, paths, samples))
     };
-    let (mut configurations, train_paths, mut samples) = read_all(&train_entries)?;
-    let (mut eval, eval_paths, eval_samples) = read_all(&eval_entries)?;
+    let (mut configurations, train_paths, mut samples) =
+        read_all(&train_entries, Frames::Required)?;
+    let (mut eval, eval_read_paths, eval_samples) = read_all(&eval_entries, Frames::Optional)?;
     samples.extend(eval_samples);
 
-    let (joints, theta_index) = match &gt {
+    let (mut joints, theta_index) = match &gt {
         Some(g) => parse_joints(&gt_path, g, &configurations, &eval)?,
         None => (Vec::new(), Vec::new()),
     };
@@ -199,7 +200,40 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
             }
         }
     }
-    lend_eval_samples(&configurations, &eval, &mut samples);
+    // Eval folders rendered without images (`--eval-images none`) still
+    // hold the surface samples of the training configurations' copies;
+    // they lend them and are no eval configurations themselves. Only some
+    // of them without images is damage, not that layout.
+    let with_frames: Vec<bool> = eval.iter().map(|c| !c.frames.is_empty()).collect();
+    if with_frames.iter().any(|&f| f)
+        && let Some(i) = with_frames.iter().position(|&f| !f)
+    {
+        return Err(DataError::invalid(
+            eval_read_paths[i].join("images"),
+            "the configuration has no frames (no .png or .jpg images), \
+             while other eval folders have images",
+        ));
+    }
+    let (imageless, eval): (Vec<Configuration>, Vec<Configuration>) =
+        eval.into_iter().partition(|c| c.frames.is_empty());
+    let eval_paths: Vec<std::path::PathBuf> = eval_read_paths
+        .into_iter()
+        .zip(&with_frames)
+        .filter_map(|(p, &keep)| keep.then_some(p))
+        .collect();
+    for j in &mut joints {
+        if j.eval_values.len() == with_frames.len() {
+            j.eval_values = j
+                .eval_values
+                .iter()
+                .zip(&with_frames)
+                .filter_map(|(&v, &keep)| keep.then_some(v))
+                .collect();
+        }
+    }
+    let lenders: Vec<&Configuration> = eval.iter().chain(&imageless).collect();
+    lend_eval_samples(&configurations, &lenders, &mut samples);
+    samples.retain(|s| !imageless.iter().any(|c| c.name == s.config));
     let ground_truth =
         (!joints.is_empty() || !samples.is_empty()).then_some(GroundTruth { joints, samples });
     let ds = Dataset {
@@ -232,7 +266,7 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
 /// (or, without values, the one named `<k>.0`), under its own name.
 fn lend_eval_samples(
     train: &[Configuration],
-    eval: &[Configuration],
+    eval: &[&Configuration],
     samples: &mut Vec<SurfaceSamples>,
 ) {
     let same = |a: &Option<Vec<f64>>, b: &Option<Vec<f64>>| match (a, b) {
@@ -278,7 +312,7 @@ fn lend_eval_samples(
 /// is to be estimated.
 pub fn read_official_single(folder: &Path) -> Result<Dataset, DataError> {
     let name = stem(folder);
-    let (config, samples) = read_config_folder(folder, &name)?;
+    let (config, samples) = read_config_folder(folder, &name, Frames::Required)?;
     let ds = Dataset {
         source: folder.to_path_buf(),
         format: Format::Official,
@@ -357,9 +391,18 @@ fn scan_eval(root: &Path) -> Result<Vec<ConfigRef>, DataError> {
 }
 
 /// Reads a configuration folder and the surface samples stored in it.
+/// Whether a configuration folder must hold images.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Frames {
+    Required,
+    /// An eval folder may hold surface samples alone.
+    Optional,
+}
+
 fn read_config_folder(
     folder: &Path,
     name: &str,
+    frames_needed: Frames,
 ) -> Result<(Configuration, Vec<SurfaceSamples>), DataError> {
     if !folder.is_dir() {
         return Err(DataError::missing(
@@ -372,6 +415,16 @@ fn read_config_folder(
         .matrix3()
         .map_err(|m| DataError::invalid(&k_path, m))?;
     let images_dir = folder.join("images");
+    if frames_needed == Frames::Optional && !has_images(&images_dir)? {
+        return Ok((
+            Configuration {
+                name: name.to_string(),
+                values: read_theta(folder)?,
+                frames: Vec::new(),
+            },
+            read_point_clouds(folder, name)?,
+        ));
+    }
     let mut image_names: Vec<String> = list_dir(&images_dir)?
         .into_iter()
         .filter(|(n, d)| {
@@ -444,22 +497,7 @@ fn read_config_folder(
         })
         .collect();
     let frames = results.into_iter().collect::<Result<Vec<_>, _>>()?;
-    let theta_path = folder.join("theta.npy");
-    let values = if theta_path.is_file() {
-        let t = read_npy(&theta_path)?;
-        if t.shape.len() > 1 {
-            return Err(DataError::invalid(
-                &theta_path,
-                format!(
-                    "expected a 1-D array of joint values, found shape {:?}",
-                    t.shape
-                ),
-            ));
-        }
-        Some(t.data)
-    } else {
-        None
-    };
+    let values = read_theta(folder)?;
     let samples = read_point_clouds(folder, name)?;
     Ok((
         Configuration {
@@ -469,6 +507,36 @@ fn read_config_folder(
         },
         samples,
     ))
+}
+
+/// Whether `images_dir` exists and holds a .png or .jpg image.
+fn has_images(images_dir: &Path) -> Result<bool, DataError> {
+    if !images_dir.is_dir() {
+        return Ok(false);
+    }
+    Ok(list_dir(images_dir)?.into_iter().any(|(n, d)| {
+        let lower = n.to_ascii_lowercase();
+        !d && [".png", ".jpg", ".jpeg"].iter().any(|e| lower.ends_with(e))
+    }))
+}
+
+/// A folder's `theta.npy`: its joint values, when present.
+fn read_theta(folder: &Path) -> Result<Option<Vec<f64>>, DataError> {
+    let theta_path = folder.join("theta.npy");
+    if !theta_path.is_file() {
+        return Ok(None);
+    }
+    let t = read_npy(&theta_path)?;
+    if t.shape.len() > 1 {
+        return Err(DataError::invalid(
+            &theta_path,
+            format!(
+                "expected a 1-D array of joint values, found shape {:?}",
+                t.shape
+            ),
+        ));
+    }
+    Ok(Some(t.data))
 }
 
 /// `point_cloud_<part>.npy` files of a folder as surface samples.

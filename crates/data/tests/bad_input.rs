@@ -538,13 +538,22 @@ fn configurations_without_frames() {
         &["train/1/transforms.json", "no frames"],
     );
 
-    let (_t, dir) = official();
-    for e in std::fs::read_dir(dir.join("eval/0.5/images")).unwrap() {
+    // One eval folder without images while another has them is damage
+    // (without any, it is the layout of eval folders that hold surface
+    // samples alone).
+    let tmp = tempfile::tempdir().unwrap();
+    let mut ds = small_dataset();
+    let mut copy = ds.configurations[1].clone();
+    copy.name = "1.0".into();
+    ds.eval.push(copy);
+    ds.ground_truth.as_mut().unwrap().joints[0].eval_values = vec![0.1, 0.7];
+    write_official(&ds, tmp.path());
+    for e in std::fs::read_dir(tmp.path().join("eval/0.5/images")).unwrap() {
         std::fs::remove_file(e.unwrap().path()).unwrap();
     }
     assert_mentions(
-        &expect_err(read_dataset(&dir)),
-        &["eval/0.5/images", "no frames"],
+        &expect_err(read_dataset(tmp.path())),
+        &["eval/0.5/images", "no frames", "other eval folders"],
     );
 
     let tmp = tempfile::tempdir().unwrap();

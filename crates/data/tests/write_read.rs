@@ -216,6 +216,53 @@ fn official_layout_written_by_hand_reads_back() {
     assert_eq!(scanned.unseen_eval().len(), 1);
 }
 
+/// Eval folders rendered without images (the renderer's
+/// `--eval-images none`) are no eval configurations, but the surface
+/// samples they hold for their training configurations are still read.
+#[test]
+fn official_eval_folders_without_images_lend_their_samples() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut ds = small_dataset();
+    let mut copy = ds.configurations[1].clone();
+    copy.name = "1.0".into();
+    ds.eval.push(copy);
+    let gt = ds.ground_truth.as_mut().unwrap();
+    gt.joints[0].eval_values = vec![0.1, 0.7];
+    let mut lent = gt.samples[0].clone();
+    lent.config = "1.0".into();
+    gt.samples.push(lent.clone());
+    write_official(&ds, tmp.path());
+    // An empty images folder for one eval configuration and none at all
+    // for the other.
+    for e in std::fs::read_dir(tmp.path().join("eval/1.0/images")).unwrap() {
+        std::fs::remove_file(e.unwrap().path()).unwrap();
+    }
+    std::fs::remove_dir_all(tmp.path().join("eval/0.5/images")).unwrap();
+    let back = read_dataset(tmp.path()).unwrap();
+    assert!(back.eval.is_empty());
+    let gt = back.ground_truth.unwrap();
+    assert!(gt.joints[0].eval_values.is_empty());
+    let got: Vec<(&str, &str)> = gt
+        .samples
+        .iter()
+        .map(|s| (s.config.as_str(), s.part.as_str()))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("train/0", "movable_1"),
+            ("train/0", "static"),
+            ("train/1", "static"),
+        ]
+    );
+    let back_lent = gt.samples.iter().find(|s| s.config == "train/1").unwrap();
+    assert_eq!(back_lent.points, lent.points);
+    // A training folder without images is still an error.
+    std::fs::remove_dir_all(tmp.path().join("train/1/images")).unwrap();
+    let e = read_dataset(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("train/1"), "{e}");
+}
+
 /// A joint held fixed while rendering (`"articulated": false`) still has a
 /// value in every configuration's theta; the reader keeps the values of
 /// the joints it reads.
