@@ -1030,6 +1030,7 @@ mod tests {
             screw: 0,
             gaussians: 0,
             fold_cost: None,
+            part_share: None,
             weak: false,
         };
         let truth = [gt(JointKind::Revolute, DVec3::Z)];

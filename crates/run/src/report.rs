@@ -49,6 +49,12 @@ pub struct JointReport {
     /// pruning step (`None` when folding did not run).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fold_cost: Option<f64>,
+    /// Mean share of the image that this joint's part covers, over the
+    /// configurations (`None` where it was not measured). A fold cost is
+    /// relative to the whole image's loss, so a small part costs little to
+    /// fold however clearly the images need it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part_share: Option<f64>,
     /// Whether that evidence is weak: the joint may be an artefact of the
     /// fit.
     #[serde(default)]
@@ -262,6 +268,7 @@ pub fn joints(model: &Model, min_confidence: f32) -> Vec<JointReport> {
                 screw: j,
                 gaussians: counts[j + 1],
                 fold_cost: None,
+                part_share: None,
                 weak: false,
             }
         })
@@ -315,6 +322,7 @@ mod tests {
                 screw: 1,
                 gaussians: 10,
                 fold_cost: Some(0.7),
+                part_share: Some(0.02),
                 weak: false,
             }],
             configurations: vec!["0".into(), "1".into()],

@@ -9,11 +9,18 @@ use screwsplat_run::JointReport;
 /// 16 views of one side).
 pub const WEAK_FOLD_COST: f64 = 0.5;
 
-/// Sets each joint's fold cost and weak flag from the costs the fold
-/// search measured for the screws it kept (`kept_costs[screw]`).
-pub fn mark_evidence(joints: &mut [JointReport], kept_costs: &[f64]) {
+/// Sets each joint's fold cost, part share and weak flag from the costs
+/// the fold search measured for the screws it kept (`kept_costs[screw]`)
+/// and each screw's share of the image per configuration
+/// (`coverage[screw][configuration]`, empty where not measured).
+pub fn mark_evidence(joints: &mut [JointReport], kept_costs: &[f64], coverage: &[Vec<f64>]) {
     for j in joints {
         j.fold_cost = kept_costs.get(j.screw).copied().filter(|c| c.is_finite());
+        j.part_share = coverage
+            .get(j.screw)
+            .filter(|c| !c.is_empty())
+            .map(|c| c.iter().sum::<f64>() / c.len() as f64)
+            .filter(|s| s.is_finite());
         j.weak = j.fold_cost.is_some_and(|c| c < WEAK_FOLD_COST);
     }
 }
@@ -48,10 +55,19 @@ mod tests {
             screw,
             gaussians: 10,
             fold_cost: None,
+            part_share: None,
             weak: false,
         };
         let mut j = vec![joint(2), joint(0), joint(1), joint(3)];
-        mark_evidence(&mut j, &[2.1, 0.3, f64::INFINITY]);
+        mark_evidence(
+            &mut j,
+            &[2.1, 0.3, f64::INFINITY],
+            &[vec![0.1, 0.3], vec![], vec![0.02, f64::NAN]],
+        );
+        let shares: Vec<Option<f64>> = j.iter().map(|j| j.part_share).collect();
+        // The mean over configurations; none where nothing (or nothing
+        // finite) was measured.
+        assert_eq!(shares, [None, Some(0.2), None, None]);
         let got: Vec<(Option<f64>, bool)> = j.iter().map(|j| (j.fold_cost, j.weak)).collect();
         // Screw 2 could not be folded (fixed confidence), screw 3 was never
         // measured: neither is called weak.

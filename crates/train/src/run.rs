@@ -460,6 +460,13 @@ pub fn fit(
         train_psnr,
         choice,
     );
+    let coverage = crate::fold::FoldViews::new(t.dataset, t.config.fold_views)
+        .part_coverage(&t.model, &t.raster, &t.replicate_options())
+        .map_err(|e| TrainError::Render {
+            step: t.step,
+            message: e.to_string(),
+        })?;
+    crate::report::mark_evidence(&mut rep.joints, &t.folds.kept_costs, &coverage);
     if p.proposals.exists() {
         let text =
             std::fs::read_to_string(&p.proposals).map_err(|e| TrainError::io(&p.proposals, e))?;
@@ -678,7 +685,7 @@ fn report(
         .count();
     let log = read_log(&RunPaths::new(&opts.run_dir).log).unwrap_or_default();
     let mut recovered = joints(&t.model, t.config.min_confidence);
-    crate::report::mark_evidence(&mut recovered, &t.folds.kept_costs);
+    crate::report::mark_evidence(&mut recovered, &t.folds.kept_costs, &[]);
     RunReport {
         format: REPORT_FORMAT.into(),
         joints: recovered,
