@@ -244,11 +244,34 @@ pub(crate) fn load_checkpoint(
     t.optimizer = opt;
     t.stats = stats;
     t.seed = start_seed(t.config.seed, meta.start);
-    t.step = extra["step"].as_u64().unwrap_or(0);
-    t.folds = serde_json::from_value(extra["folds"].clone()).unwrap_or_default();
-    t.splits = serde_json::from_value(extra["splits"].clone()).unwrap_or_default();
-    t.retyped = serde_json::from_value(extra["retyped"].clone()).unwrap_or_default();
-    t.audited = serde_json::from_value(extra["audited"].clone()).unwrap_or_default();
-    t.pruned_invisible = extra["pruned_invisible"].as_u64().unwrap_or(0) as usize;
-    Ok((extra["seconds"].as_f64().unwrap_or(0.0), meta))
+    t.step = extra["step"].as_u64().ok_or_else(|| {
+        TrainError::io(
+            &p.checkpoint,
+            format!("its step is {}, not a step count", extra["step"]),
+        )
+    })?;
+    // The pruning step's records feed the report (fold costs, weak flags)
+    // and the second look; a damaged one is refused rather than read as
+    // empty. A checkpoint from before the pruning step has none.
+    t.folds = record(&extra, "folds", &p.checkpoint)?;
+    t.splits = record(&extra, "splits", &p.checkpoint)?;
+    t.retyped = record(&extra, "retyped", &p.checkpoint)?;
+    t.audited = record(&extra, "audited", &p.checkpoint)?;
+    t.pruned_invisible = record::<u64>(&extra, "pruned_invisible", &p.checkpoint)? as usize;
+    let seconds = record(&extra, "seconds", &p.checkpoint)?;
+    Ok((seconds, meta))
+}
+
+/// `extra[key]` of a checkpoint: its default when absent or null, an
+/// error naming the record when it does not parse.
+fn record<T: serde::de::DeserializeOwned + Default>(
+    extra: &serde_json::Value,
+    key: &str,
+    path: &std::path::Path,
+) -> Result<T, TrainError> {
+    match extra.get(key) {
+        None | Some(serde_json::Value::Null) => Ok(T::default()),
+        Some(v) => serde_json::from_value(v.clone())
+            .map_err(|e| TrainError::io(path, format!("its record {key:?}: {e}"))),
+    }
 }

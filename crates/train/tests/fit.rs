@@ -218,11 +218,15 @@ fn a_fit_stopped_among_its_starts_resumes_to_the_same_model() {
 }
 
 #[test]
-fn a_damaged_comparison_record_in_a_start_checkpoint_is_refused() {
+fn a_damaged_record_in_a_start_checkpoint_is_refused() {
     let ds = tiny("drawer", 2);
     for (key, bad) in [
         ("select_window", serde_json::json!(["much", 2])),
         ("starts", serde_json::json!({"chosen": "one"})),
+        ("folds", serde_json::json!({"kept_costs": "cheap"})),
+        ("audited", serde_json::json!([1, 2])),
+        ("step", serde_json::json!(-3)),
+        ("seconds", serde_json::json!("long")),
     ] {
         let d = tempfile::tempdir().unwrap();
         fit(&ds, &starts_opts(d.path(), false, Some(29)), &mut |_| {}).unwrap();
@@ -236,14 +240,13 @@ fn a_damaged_comparison_record_in_a_start_checkpoint_is_refused() {
             .unwrap()
             .to_string();
         assert!(err.contains("checkpoint.ssm"), "{key}: {err}");
-        assert!(
-            err.contains(if key == "starts" {
-                "record of the starts"
-            } else {
-                "comparison window"
-            }),
-            "{key}: {err}"
-        );
+        let expected = match key {
+            "starts" => "record of the starts",
+            "select_window" => "comparison window",
+            "step" => "not a step count",
+            _ => key,
+        };
+        assert!(err.contains(expected), "{key}: {err}");
         assert_eq!(std::fs::read(&ckpt).unwrap(), before, "{key}: kept intact");
     }
 }
