@@ -289,6 +289,8 @@ pub fn propose_from_clouds(
     // only a small share of it.
     let mut found = Vec::new();
     let mut group = 0;
+    // How far the search got, for the note when nothing is kept.
+    let mut seen = Reached::default();
     for a in 0..k.saturating_sub(1) {
         let targets: Vec<Target> = (0..k)
             .map(|c| Target::new(&hulls, c, &grown[c], &near[a]))
@@ -298,12 +300,20 @@ pub fn propose_from_clouds(
             let only_b = minus(&hulls.occupied[b], &near[a]);
             let pa = pieces(&hulls.grid, &only_a);
             let pb = pieces(&hulls.grid, &only_b);
+            if let (Some(x), Some(y)) = (pa.first(), pb.first())
+                && seen
+                    .largest
+                    .is_none_or(|(_, u, _, v)| x.len() + y.len() > u + v)
+            {
+                seen.largest = Some((a, x.len(), b, y.len()));
+            }
             for sa in pa.iter().take(4) {
                 for sb in pb.iter().take(4) {
                     let ratio = sa.len() as f64 / sb.len() as f64;
                     if !(MIN_PIECE_RATIO..=1.0 / MIN_PIECE_RATIO).contains(&ratio) {
                         continue;
                     }
+                    seen.comparable = true;
                     let pair = [a, b];
                     let src = thin(&points(&hulls.grid, sa));
                     let dst = thin(&points(&hulls.grid, sb));
@@ -316,6 +326,7 @@ pub fn propose_from_clouds(
                         if rms > MAX_RMS_VOXELS {
                             continue;
                         }
+                        seen.registered = true;
                         if let Some(mut p) =
                             candidate(&r.motion, &src, voxel, pair, rms, &targets, min_score)
                         {
@@ -329,7 +340,7 @@ pub fn propose_from_clouds(
     }
     let items = keep_best(found, voxel);
     let note = if items.is_empty() {
-        "no part moved clear of where it was in another configuration".to_string()
+        seen.note(min_score)
     } else {
         String::new()
     };
@@ -338,6 +349,39 @@ pub fn propose_from_clouds(
         note,
         voxel,
         ..Default::default()
+    }
+}
+
+/// How far [`propose_from_clouds`] got before nothing was kept.
+#[derive(Default)]
+struct Reached {
+    /// The pair of configurations with the largest pieces that moved
+    /// clear, and those pieces' sizes in voxels.
+    largest: Option<(usize, usize, usize, usize)>,
+    /// Some two pieces were of comparable size.
+    comparable: bool,
+    /// Some registration fitted within [`MAX_RMS_VOXELS`].
+    registered: bool,
+}
+
+impl Reached {
+    fn note(&self, min_score: f64) -> String {
+        match self.largest {
+            None => "no part moved clear of where it was in another configuration".into(),
+            Some((a, na, b, nb)) if !self.comparable => format!(
+                "parts moved, but no two pieces were of comparable size to register (the \
+                 largest: {na} voxels in configuration {a}, {nb} in configuration {b}; \
+                 a part touching another that moved comes out as one piece with it)"
+            ),
+            Some(_) if !self.registered => format!(
+                "pieces of comparable size moved, but none registered onto another within \
+                 {MAX_RMS_VOXELS} voxels"
+            ),
+            Some(_) => format!(
+                "pieces registered, but no motion put its piece on the other configurations' \
+                 surfaces well enough (score below {min_score})"
+            ),
+        }
     }
 }
 
@@ -970,7 +1014,40 @@ mod tests {
     fn nothing_is_proposed_for_an_object_that_does_not_move() {
         let p = propose_from_clouds(&[chest(1, 0.0), chest(2, 0.0)], 0.5, 0.0);
         assert!(p.items.is_empty(), "{p:?}");
-        assert!(!p.note.is_empty());
+        assert!(p.note.starts_with("no part moved clear"), "{p:?}");
+    }
+
+    /// Where nothing is proposed, the note says how far the search got.
+    #[test]
+    fn the_note_says_why_nothing_was_proposed() {
+        // A registered hinge that cannot score 2.
+        let opened = -170f64.to_radians();
+        let p = propose_from_clouds(&[chest(1, 0.0), chest(2, opened)], 0.5, 2.0);
+        assert!(p.items.is_empty(), "{p:?}");
+        assert!(p.note.starts_with("pieces registered"), "{p:?}");
+        assert!(p.note.contains("score below 2"), "{p:?}");
+        // A panel that slides away from a box, and in its new place touches
+        // a block seen there alone: its piece there is the block's too.
+        let scene = |k: u64, moved: bool| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(k);
+            let base = DVec3::new(0.2, 0.2, 0.2);
+            let mut pts = box_surface(&mut rng, base, 6000, &Rigid::IDENTITY);
+            let panel = DVec3::new(0.15, 0.02, 0.15);
+            let at = if moved { -0.2 } else { -0.03 };
+            let m = Rigid::from_translation(DVec3::new(0.02, at, 0.02));
+            pts.extend(box_surface(&mut rng, panel, 1500, &m));
+            if moved {
+                let block = Rigid::from_translation(DVec3::new(0.0, -0.4, 0.0));
+                pts.extend(box_surface(&mut rng, DVec3::splat(0.2), 8000, &block));
+            }
+            pts
+        };
+        let p = propose_from_clouds(&[scene(1, false), scene(2, true)], 0.5, MIN_SCORE);
+        assert!(p.items.is_empty(), "{p:?}");
+        assert!(
+            p.note.starts_with("parts moved, but no two pieces"),
+            "{p:?}"
+        );
     }
 
     #[test]
