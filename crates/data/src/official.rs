@@ -390,7 +390,6 @@ fn scan_eval(root: &Path) -> Result<Vec<ConfigRef>, DataError> {
         .collect())
 }
 
-/// Reads a configuration folder and the surface samples stored in it.
 /// Whether a configuration folder must hold images.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Frames {
@@ -399,6 +398,8 @@ enum Frames {
     Optional,
 }
 
+/// Reads a configuration folder and the surface samples stored in it
+/// (with no frames when `frames_needed` is optional and it has no images).
 fn read_config_folder(
     folder: &Path,
     name: &str,
