@@ -428,10 +428,7 @@ fn read_config_folder(
     }
     let mut image_names: Vec<String> = list_dir(&images_dir)?
         .into_iter()
-        .filter(|(n, d)| {
-            let lower = n.to_ascii_lowercase();
-            !*d && [".png", ".jpg", ".jpeg"].iter().any(|e| lower.ends_with(e))
-        })
+        .filter(|(n, d)| !*d && is_image(n))
         .map(|(n, _)| n)
         .collect();
     image_names.sort_by(|a, b| natural_cmp(a, b));
@@ -515,10 +512,15 @@ fn has_images(images_dir: &Path) -> Result<bool, DataError> {
     if !images_dir.is_dir() {
         return Ok(false);
     }
-    Ok(list_dir(images_dir)?.into_iter().any(|(n, d)| {
-        let lower = n.to_ascii_lowercase();
-        !d && [".png", ".jpg", ".jpeg"].iter().any(|e| lower.ends_with(e))
-    }))
+    Ok(list_dir(images_dir)?
+        .into_iter()
+        .any(|(n, d)| !d && is_image(&n)))
+}
+
+/// Whether a file name is a .png or .jpg image's.
+fn is_image(name: &str) -> bool {
+    let lower = name.to_ascii_lowercase();
+    [".png", ".jpg", ".jpeg"].iter().any(|e| lower.ends_with(e))
 }
 
 /// A folder's `theta.npy`: its joint values, when present.

@@ -3,7 +3,9 @@
 
 mod common;
 
-use common::{assert_mentions, expect_err, small_dataset, write_official};
+use common::{
+    assert_mentions, expect_err, small_dataset, small_dataset_with_train_copy, write_official,
+};
 use screwsplat_data::npy::{NpyArray, NpyWriteType, write_npy};
 use screwsplat_data::*;
 use serde_json::{Value, json};
@@ -542,12 +544,7 @@ fn configurations_without_frames() {
     // (without any, it is the layout of eval folders that hold surface
     // samples alone).
     let tmp = tempfile::tempdir().unwrap();
-    let mut ds = small_dataset();
-    let mut copy = ds.configurations[1].clone();
-    copy.name = "1.0".into();
-    ds.eval.push(copy);
-    ds.ground_truth.as_mut().unwrap().joints[0].eval_values = vec![0.1, 0.7];
-    write_official(&ds, tmp.path());
+    write_official(&small_dataset_with_train_copy(), tmp.path());
     for e in std::fs::read_dir(tmp.path().join("eval/0.5/images")).unwrap() {
         std::fs::remove_file(e.unwrap().path()).unwrap();
     }

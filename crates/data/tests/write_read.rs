@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{camera_diff, small_dataset, write_official};
+use common::{camera_diff, small_dataset, small_dataset_with_train_copy, write_official};
 use glam::DVec3;
 use screwsplat_data::npy::{NpyArray, NpyWriteType, read_npy, write_npy};
 use screwsplat_data::ply::{read_ply, write_ply};
@@ -18,6 +18,14 @@ fn meta() -> WriteMeta {
         extra: serde_json::json!({"note": "made in a test"}),
         overwrite: false,
     }
+}
+
+/// (configuration, part) of each set of surface samples, in order.
+fn sample_parts(gt: &GroundTruth) -> Vec<(&str, &str)> {
+    gt.samples
+        .iter()
+        .map(|s| (s.config.as_str(), s.part.as_str()))
+        .collect()
 }
 
 /// Asserts that `b` (read back) holds the content of `a` (in memory).
@@ -192,13 +200,8 @@ fn official_layout_written_by_hand_reads_back() {
     assert_same_content(&ds, &back, 0.0005);
     let gt = back.ground_truth.unwrap();
     assert_eq!(gt.joints, ds.ground_truth.as_ref().unwrap().joints);
-    let parts: Vec<(&str, &str)> = gt
-        .samples
-        .iter()
-        .map(|s| (s.config.as_str(), s.part.as_str()))
-        .collect();
     assert_eq!(
-        parts,
+        sample_parts(&gt),
         [
             ("train/0", "movable_1"),
             ("train/0", "static"),
@@ -222,12 +225,8 @@ fn official_layout_written_by_hand_reads_back() {
 #[test]
 fn official_eval_folders_without_images_lend_their_samples() {
     let tmp = tempfile::tempdir().unwrap();
-    let mut ds = small_dataset();
-    let mut copy = ds.configurations[1].clone();
-    copy.name = "1.0".into();
-    ds.eval.push(copy);
+    let mut ds = small_dataset_with_train_copy();
     let gt = ds.ground_truth.as_mut().unwrap();
-    gt.joints[0].eval_values = vec![0.1, 0.7];
     let mut lent = gt.samples[0].clone();
     lent.config = "1.0".into();
     gt.samples.push(lent.clone());
@@ -242,13 +241,8 @@ fn official_eval_folders_without_images_lend_their_samples() {
     assert!(back.eval.is_empty());
     let gt = back.ground_truth.unwrap();
     assert!(gt.joints[0].eval_values.is_empty());
-    let got: Vec<(&str, &str)> = gt
-        .samples
-        .iter()
-        .map(|s| (s.config.as_str(), s.part.as_str()))
-        .collect();
     assert_eq!(
-        got,
+        sample_parts(&gt),
         [
             ("train/0", "movable_1"),
             ("train/0", "static"),

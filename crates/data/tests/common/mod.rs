@@ -128,6 +128,18 @@ pub fn small_dataset() -> Dataset {
     }
 }
 
+/// `small_dataset` with a copy of training configuration 1 as eval
+/// configuration `1.0`, as the official layout keeps the training
+/// configurations' surface samples.
+pub fn small_dataset_with_train_copy() -> Dataset {
+    let mut ds = small_dataset();
+    let mut copy = ds.configurations[1].clone();
+    copy.name = "1.0".into();
+    ds.eval.push(copy);
+    ds.ground_truth.as_mut().unwrap().joints[0].eval_values = vec![0.1, 0.7];
+    ds
+}
+
 /// Writes `ds` in the official layout under `root` (`train/<k>`, `eval/<name>`,
 /// `gt.json`), as the sample does.
 pub fn write_official(ds: &Dataset, root: &Path) {
