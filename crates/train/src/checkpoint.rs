@@ -224,9 +224,9 @@ pub(crate) fn load_checkpoint(
         })?,
     };
     let meta = CheckpointMeta {
-        start: extra["start"].as_u64().unwrap_or(0),
+        start: record(&extra, "start", &p.checkpoint)?,
         starts,
-        select_loss: extra["select_loss"].as_f64(),
+        select_loss: record(&extra, "select_loss", &p.checkpoint)?,
         window,
     };
     if meta.start >= t.config.starts.max(1) {

@@ -227,6 +227,8 @@ fn a_damaged_record_in_a_start_checkpoint_is_refused() {
         ("audited", serde_json::json!([1, 2])),
         ("step", serde_json::json!(-3)),
         ("seconds", serde_json::json!("long")),
+        ("start", serde_json::json!("first")),
+        ("select_loss", serde_json::json!([0.1])),
     ] {
         let d = tempfile::tempdir().unwrap();
         fit(&ds, &starts_opts(d.path(), false, Some(29)), &mut |_| {}).unwrap();
