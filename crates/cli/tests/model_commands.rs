@@ -233,6 +233,7 @@ fn write_views(run: &Path, value: f64, out: &Path) {
         }],
         eval: Vec::new(),
         ground_truth: None,
+        capture: None,
     };
     let meta = WriteMeta {
         object: "hand-built".into(),

@@ -18,6 +18,8 @@ pub enum Format {
     Paris,
     /// A single nerfstudio / Blender `transforms.json` (one configuration).
     Nerfstudio,
+    /// A COLMAP sparse model with one image folder per configuration.
+    Colmap,
     /// Built in memory.
     Memory,
 }
@@ -45,17 +47,67 @@ pub struct Frame {
 
 impl Frame {
     /// The image composited over white, `[y][x][channel]` in `[0, 1]`:
-    /// what a fit renders against, since every fit renders on white.
+    /// what a fit renders against, since every fit renders on white. The
+    /// coverage of a pixel is its alpha times its mask value, where the
+    /// frame has a mask (a mask of another size than the image is ignored:
+    /// readers refuse one).
     pub fn rgb_over_white(&self) -> Vec<f32> {
         let img = &self.image;
+        let mask = self
+            .mask
+            .as_ref()
+            .filter(|m| m.dimensions() == img.dimensions());
         let mut out = Vec::with_capacity(img.width() as usize * img.height() as usize * 3);
-        for p in img.pixels() {
-            let a = p.0[3] as f32 / 255.0;
+        for (i, p) in img.pixels().enumerate() {
+            let m = mask.map_or(1.0, |m| m.as_raw()[i] as f32 / 255.0);
+            let a = p.0[3] as f32 / 255.0 * m;
             for c in 0..3 {
                 out.push(p.0[c] as f32 / 255.0 * a + (1.0 - a));
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use screwsplat_math::{Intrinsics, Rigid};
+
+    fn frame(mask: Option<GrayImage>) -> Frame {
+        let k = Intrinsics {
+            fx: 2.0,
+            fy: 2.0,
+            cx: 1.0,
+            cy: 0.5,
+            width: 2,
+            height: 1,
+        };
+        Frame {
+            name: "f".into(),
+            camera: Camera::new(k, Rigid::default()),
+            // A red pixel and a half-transparent blue one.
+            image: RgbaImage::from_raw(2, 1, vec![255, 0, 0, 255, 0, 0, 255, 128]).unwrap(),
+            mask,
+            depth: None,
+            segmentation: None,
+        }
+    }
+
+    #[test]
+    fn a_mask_takes_the_background_out_as_alpha_does() {
+        let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+        let half = 1.0 - 128.0 / 255.0;
+        assert!(close(
+            &frame(None).rgb_over_white(),
+            &[1.0, 0.0, 0.0, half, half, 1.0]
+        ));
+        // The mask drops the red pixel and keeps the blue one as it was.
+        let mask = GrayImage::from_raw(2, 1, vec![0, 255]).unwrap();
+        assert!(close(
+            &frame(Some(mask)).rgb_over_white(),
+            &[1.0, 1.0, 1.0, half, half, 1.0]
+        ));
     }
 }
 
@@ -134,6 +186,56 @@ pub struct Dataset {
     pub eval: Vec<Configuration>,
     /// Ground truth, when known.
     pub ground_truth: Option<GroundTruth>,
+    /// How the reader moved a capture into the frame fits assume, where it
+    /// did (COLMAP): outputs map back through it.
+    pub capture: Option<CaptureFrame>,
+}
+
+/// The similarity a reader applied to a capture's coordinates:
+/// `p_scene = scale * rotation * (p_capture - centre)`. Directions turn by
+/// `rotation`, lengths (and prismatic joint values) scale by `scale`,
+/// angles stay.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CaptureFrame {
+    /// Scene units per capture unit.
+    pub scale: f64,
+    /// Rotation from capture to scene axes.
+    pub rotation: glam::DMat3,
+    /// The capture point that becomes the scene origin.
+    pub centre: DVec3,
+}
+
+impl CaptureFrame {
+    /// A capture point in the scene frame.
+    pub fn point_into(&self, p: DVec3) -> DVec3 {
+        self.scale * (self.rotation * (p - self.centre))
+    }
+
+    /// A scene point in the capture frame.
+    pub fn point_from(&self, p: DVec3) -> DVec3 {
+        self.rotation.transpose() * (p / self.scale) + self.centre
+    }
+
+    /// A scene direction in the capture frame.
+    pub fn direction_from(&self, d: DVec3) -> DVec3 {
+        self.rotation.transpose() * d
+    }
+
+    /// A scene length (or prismatic value) in capture units.
+    pub fn length_from(&self, v: f64) -> f64 {
+        v / self.scale
+    }
+
+    /// A capture world-to-camera pose as a scene one: the camera keeps its
+    /// axes and its centre moves with the points.
+    pub fn pose_into(&self, w2c: &screwsplat_math::Rigid) -> screwsplat_math::Rigid {
+        // x_cam = R_c (p - c)/... : with p = R^T q / s + centre,
+        // x_cam = R_c R^T q / s + (R_c centre + t); scaling the camera frame
+        // by s keeps the image: x_cam' = R_c R^T q + s (R_c centre + t).
+        let r = w2c.rotation * self.rotation.transpose();
+        let t = self.scale * (w2c.rotation * self.centre + w2c.translation);
+        screwsplat_math::Rigid::new(r, t)
+    }
 }
 
 /// How close two joint values must be to count as the same configuration:
@@ -151,6 +253,7 @@ impl Dataset {
             configurations: vec![c],
             eval: Vec::new(),
             ground_truth: None,
+            capture: self.capture,
         }
     }
 

@@ -1,12 +1,14 @@
 //! Datasets of articulated objects: the one in-memory type ([`Dataset`]),
-//! readers for our layout, the official ScrewSplat layout, PARIS and single
-//! nerfstudio / Blender configurations, an atomic writer of our layout, and
+//! readers for our layout, the official ScrewSplat layout, PARIS, COLMAP
+//! sparse models and single nerfstudio / Blender configurations, an atomic
+//! writer of our layout, and
 //! validation, and variants of a dataset (fewer configurations, fewer
 //! views). Each format converts into [`Dataset`] at the edge, so nothing
 //! downstream knows where the data came from.
 
 #![warn(missing_docs)]
 
+pub mod colmap;
 pub mod dataset;
 pub mod error;
 mod images;
@@ -19,6 +21,7 @@ pub mod screwsplat;
 mod validate;
 pub mod variant;
 
+pub use colmap::read_colmap;
 pub use dataset::*;
 pub use error::DataError;
 pub use nerfstudio::{read_transforms, write_transforms};
@@ -36,8 +39,9 @@ use validate::{Origins, validate_with};
 /// What [`read_dataset`] looks for, for its error message.
 const LOOKED_FOR: &str = "looked for articulation.json (screwsplat layout), start/ and end/ \
      (PARIS), gt.json, train/<n>/intrinsic.npy or <n>/intrinsic.npy (official ScrewSplat \
-     layout), transforms.json or transforms_train.json (one nerfstudio/Blender configuration) \
-     and intrinsic.npy (one official configuration)";
+     layout), transforms.json or transforms_train.json (one nerfstudio/Blender configuration), \
+     intrinsic.npy (one official configuration) and a COLMAP sparse model (sparse/0/cameras.bin \
+     or .txt) beside images/";
 
 /// Reads a dataset, detecting its format.
 ///
@@ -45,7 +49,8 @@ const LOOKED_FOR: &str = "looked for articulation.json (screwsplat layout), star
 /// when it holds `start/` and `end/`; the official layout when it holds
 /// `gt.json`, `train/<n>/intrinsic.npy` or `<n>/intrinsic.npy`; one
 /// configuration when it holds `transforms.json` (or
-/// `transforms_train.json`) or `intrinsic.npy`. A file path may name
+/// `transforms_train.json`) or `intrinsic.npy`; a COLMAP dataset when it
+/// holds a sparse model and `images/` ([`colmap`]). A file path may name
 /// `articulation.json`, `gt.json`, `trans.json`, `intrinsic.npy` or any
 /// nerfstudio `.json` directly. Temporary folders of unfinished writes are
 /// refused.
@@ -103,6 +108,9 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DataError> {
     if path.join("intrinsic.npy").is_file() {
         return read_official_single(path);
     }
+    if colmap::looks_colmap(path) {
+        return read_colmap(path);
+    }
     Err(DataError::invalid(
         path,
         format!("no dataset found: {LOOKED_FOR}"),
@@ -118,6 +126,7 @@ fn read_single_transforms(json: &Path) -> Result<Dataset, DataError> {
         configurations: vec![config],
         eval: Vec::new(),
         ground_truth: None,
+        capture: None,
     };
     validate_with(
         &ds,
@@ -157,6 +166,15 @@ pub fn summary(ds: &Dataset) -> String {
         .unwrap_or_default();
     let _ = writeln!(s, "format: {format_name}");
     let _ = writeln!(s, "source: {}", ds.source.display());
+    if let Some(c) = &ds.capture {
+        let o = c.centre;
+        let _ = writeln!(
+            s,
+            "normalised from the capture: centre ({:.4}, {:.4}, {:.4}) to the origin, \
+             {:.4} scene units per capture unit, the cameras' up to +z",
+            o.x, o.y, o.z, c.scale
+        );
+    }
     let describe = |s: &mut String, c: &Configuration, note: &str| {
         let n = c.frames.len();
         let _ = write!(s, "  {}: {n} views", c.name);

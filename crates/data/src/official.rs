@@ -242,6 +242,7 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
         configurations,
         eval,
         ground_truth,
+        capture: None,
     };
     let gt_origin = if gt.is_some() {
         gt_path
@@ -322,6 +323,7 @@ pub fn read_official_single(folder: &Path) -> Result<Dataset, DataError> {
             joints: Vec::new(),
             samples,
         }),
+        capture: None,
     };
     validate_with(
         &ds,

@@ -88,6 +88,7 @@ pub fn read_paris(root: &Path) -> Result<Dataset, DataError> {
             joints: vec![j],
             samples: Vec::new(),
         }),
+        capture: None,
     };
     validate_with(
         &ds,

@@ -166,6 +166,7 @@ pub fn read_screwsplat_with_meta(dir: &Path) -> Result<(Dataset, WriteMeta), Dat
         configurations,
         eval,
         ground_truth,
+        capture: None,
     };
     validate_with(
         &ds,

@@ -235,6 +235,7 @@ pub fn select_configurations(ds: &Dataset, keep: &[usize]) -> Result<Dataset, Da
         configurations,
         eval: Vec::new(),
         ground_truth,
+        capture: ds.capture,
     })
 }
 
@@ -318,5 +319,6 @@ pub fn select_views(ds: &Dataset, n: usize, az: f64, half: f64) -> Result<Datase
         configurations,
         eval: Vec::new(),
         ground_truth,
+        capture: ds.capture,
     })
 }

@@ -985,6 +985,7 @@ mod tests {
                 .collect(),
             eval: Vec::new(),
             ground_truth: None,
+            capture: None,
         }
     }
 

@@ -588,6 +588,7 @@ mod tests {
                 .collect(),
             eval: Vec::new(),
             ground_truth: None,
+            capture: None,
         };
         let opts = SummaryOptions {
             cell_width: 64,

@@ -28,6 +28,9 @@ pub fn all() -> Result<Vec<Box<dyn Target>>> {
         Box::new(ModelFile::new()?),
         Box::new(Report::new()?),
         Box::new(Ply::new()?),
+        Box::new(Colmap::new(ColmapFile::CamerasBin)?),
+        Box::new(Colmap::new(ColmapFile::ImagesBin)?),
+        Box::new(Colmap::new(ColmapFile::ImagesTxt)?),
     ])
 }
 
@@ -529,6 +532,194 @@ impl Target for Ply {
             Outcome::Accepted
         } else {
             Outcome::Refused
+        }
+    }
+}
+
+/// Which file of a COLMAP model a target mutates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColmapFile {
+    /// `sparse/0/cameras.bin` (the images in `images.bin`).
+    CamerasBin,
+    /// `sparse/0/images.bin` (the cameras in `cameras.bin`).
+    ImagesBin,
+    /// `sparse/0/images.txt` (the cameras in `cameras.txt`).
+    ImagesTxt,
+}
+
+impl ColmapFile {
+    fn file(self) -> &'static str {
+        match self {
+            ColmapFile::CamerasBin => "cameras.bin",
+            ColmapFile::ImagesBin => "images.bin",
+            ColmapFile::ImagesTxt => "images.txt",
+        }
+    }
+}
+
+/// A COLMAP dataset of two configurations of two views each, one of its
+/// model files mutated.
+pub struct Colmap {
+    dir: TempDir,
+    file: ColmapFile,
+    seeds: Vec<Vec<u8>>,
+}
+
+/// The seed capture's images: `(configuration/name, world-to-camera)`.
+fn colmap_views() -> Vec<(String, Rigid)> {
+    (0..4)
+        .map(|v| {
+            let a = v as f64 * 1.6;
+            let eye = DVec3::new(3.0 * a.cos(), 3.0 * a.sin(), 1.0);
+            let pose = Camera::look_at(intrinsics(), eye, DVec3::ZERO, DVec3::Z).world_to_camera;
+            (
+                format!("{}/{v:04}.png", ["closed", "open"][v as usize / 2]),
+                pose,
+            )
+        })
+        .collect()
+}
+
+fn qvec(r: &glam::DMat3) -> [f64; 4] {
+    let q = glam::DQuat::from_mat3(r);
+    [q.w, q.x, q.y, q.z]
+}
+
+/// `cameras.bin` with one PINHOLE and one SIMPLE_RADIAL camera, as COLMAP
+/// writes it.
+fn cameras_bin() -> Vec<u8> {
+    let k = intrinsics();
+    let mut b = Vec::new();
+    b.extend(2u64.to_le_bytes());
+    for (id, model, params) in [
+        (1u32, 1i32, vec![k.fx, k.fy, k.cx, k.cy]),
+        (2, 2, vec![k.fx, k.cx, k.cy, 0.01]),
+    ] {
+        b.extend(id.to_le_bytes());
+        b.extend(model.to_le_bytes());
+        b.extend((W as u64).to_le_bytes());
+        b.extend((H as u64).to_le_bytes());
+        for p in params {
+            b.extend(p.to_le_bytes());
+        }
+    }
+    b
+}
+
+/// `images.bin` of [`colmap_views`], one 2D point each.
+fn images_bin() -> Vec<u8> {
+    let views = colmap_views();
+    let mut b = Vec::new();
+    b.extend((views.len() as u64).to_le_bytes());
+    for (i, (name, pose)) in views.iter().enumerate() {
+        b.extend((i as u32 + 1).to_le_bytes());
+        for v in qvec(&pose.rotation) {
+            b.extend(v.to_le_bytes());
+        }
+        for v in pose.translation.to_array() {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend((i as u32 % 2 + 1).to_le_bytes());
+        b.extend(name.as_bytes());
+        b.push(0);
+        b.extend(1u64.to_le_bytes());
+        b.extend(1.5f64.to_le_bytes());
+        b.extend(2.5f64.to_le_bytes());
+        b.extend((-1i64).to_le_bytes());
+    }
+    b
+}
+
+fn images_txt() -> Vec<u8> {
+    let mut s = String::from("# IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME\n");
+    for (i, (name, pose)) in colmap_views().iter().enumerate() {
+        let [w, x, y, z] = qvec(&pose.rotation);
+        let t = pose.translation;
+        s += &format!(
+            "{} {w} {x} {y} {z} {} {} {} {} {name}\n1.5 2.5 -1\n",
+            i + 1,
+            t.x,
+            t.y,
+            t.z,
+            i % 2 + 1
+        );
+    }
+    s.into_bytes()
+}
+
+impl Colmap {
+    /// The dataset on disk, with the chosen file as the seed.
+    pub fn new(file: ColmapFile) -> Result<Self> {
+        let dir = tempfile::tempdir()?;
+        let sparse = dir.path().join("sparse/0");
+        std::fs::create_dir_all(&sparse)?;
+        let k = intrinsics();
+        match file {
+            ColmapFile::ImagesTxt => std::fs::write(
+                sparse.join("cameras.txt"),
+                format!(
+                    "1 PINHOLE {W} {H} {} {} {} {}\n2 SIMPLE_RADIAL {W} {H} {} {} {} 0.01\n",
+                    k.fx, k.fy, k.cx, k.cy, k.fx, k.cx, k.cy
+                ),
+            )?,
+            _ => std::fs::write(sparse.join("cameras.bin"), cameras_bin())?,
+        }
+        if file == ColmapFile::CamerasBin {
+            std::fs::write(sparse.join("images.bin"), images_bin())?;
+        }
+        let c = configuration("0", 4);
+        for ((name, _), f) in colmap_views().iter().zip(&c.frames) {
+            let p = dir.path().join("images").join(name);
+            std::fs::create_dir_all(p.parent().context("image folder")?)?;
+            f.image.save(&p)?;
+        }
+        let seed = match file {
+            ColmapFile::CamerasBin => cameras_bin(),
+            ColmapFile::ImagesBin => images_bin(),
+            ColmapFile::ImagesTxt => images_txt(),
+        };
+        let t = Self {
+            dir,
+            file,
+            seeds: vec![seed],
+        };
+        // The seed must read, or the campaign tests nothing.
+        std::fs::write(t.path(), &t.seeds[0])?;
+        screwsplat_data::read_colmap(t.dir.path()).context("reading the COLMAP seed")?;
+        Ok(t)
+    }
+
+    fn path(&self) -> PathBuf {
+        self.dir.path().join("sparse/0").join(self.file.file())
+    }
+}
+
+impl Target for Colmap {
+    fn name(&self) -> &str {
+        match self.file {
+            ColmapFile::CamerasBin => "COLMAP cameras.bin",
+            ColmapFile::ImagesBin => "COLMAP images.bin",
+            ColmapFile::ImagesTxt => "COLMAP images.txt",
+        }
+    }
+    fn seeds(&self) -> &[Vec<u8>] {
+        &self.seeds
+    }
+    fn syntax(&self) -> Syntax {
+        Syntax::Binary
+    }
+    fn check(&self, input: &[u8]) -> Outcome {
+        if !write(&self.path(), input) {
+            return Outcome::Refused;
+        }
+        match read_dataset(self.dir.path()) {
+            Ok(ds) => {
+                if ds.capture.is_none() {
+                    return Outcome::Broken("a COLMAP dataset without its normalisation".into());
+                }
+                check_dataset(&ds)
+            }
+            Err(_) => Outcome::Refused,
         }
     }
 }

@@ -90,3 +90,18 @@ fn report() {
 fn ply() {
     campaign(by_name("PLY").as_ref());
 }
+
+#[test]
+fn colmap_cameras_bin() {
+    campaign(by_name("COLMAP cameras.bin").as_ref());
+}
+
+#[test]
+fn colmap_images_bin() {
+    campaign(by_name("COLMAP images.bin").as_ref());
+}
+
+#[test]
+fn colmap_images_txt() {
+    campaign(by_name("COLMAP images.txt").as_ref());
+}

@@ -433,6 +433,7 @@ pub fn synthesize(
         configurations,
         eval: eval_configs,
         ground_truth: Some(GroundTruth { joints, samples }),
+        capture: None,
     };
     let source_json = match source {
         ObjectSource::Builtin(n) => serde_json::json!({"builtin": n}),

@@ -125,6 +125,7 @@ pub fn small_dataset() -> Dataset {
                 },
             ],
         }),
+        capture: None,
     }
 }
 

@@ -131,5 +131,6 @@ pub fn rendered(model: &Model, cameras: &[Camera], values: &[Vec<f64>], noise: b
         configurations,
         eval: Vec::new(),
         ground_truth: None,
+        capture: None,
     }
 }
