@@ -69,6 +69,8 @@ fn write_run(dir: &Path) -> Screw {
         threads: 1,
         dataset: "hand-built".into(),
         extra: serde_json::json!({}),
+        capture: None,
+        capture_joints: Vec::new(),
     };
     std::fs::write(
         dir.join("report.json"),

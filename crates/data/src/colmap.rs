@@ -27,13 +27,13 @@
 //! the similarity is kept in [`Dataset::capture`] so that outputs can be
 //! given back in the capture's units ([`CaptureFrame`]).
 
-use crate::dataset::{CaptureFrame, Configuration, Dataset, Format, Frame};
+use crate::dataset::{Configuration, Dataset, Format, Frame};
 use crate::error::{DataError, read_file, read_json};
 use crate::images;
 use crate::validate::{Origins, validate_with};
 use glam::{DMat3, DQuat, DVec3};
 use image::{GrayImage, RgbaImage};
-use screwsplat_math::{Camera, Intrinsics, Rigid};
+use screwsplat_math::{Camera, CaptureFrame, Intrinsics, Rigid};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

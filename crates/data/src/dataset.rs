@@ -2,7 +2,7 @@
 
 use glam::DVec3;
 use image::{GrayImage, RgbaImage};
-use screwsplat_math::{Camera, JointKind};
+use screwsplat_math::{Camera, CaptureFrame, JointKind};
 use std::path::PathBuf;
 
 /// Where a dataset was read from.
@@ -189,53 +189,6 @@ pub struct Dataset {
     /// How the reader moved a capture into the frame fits assume, where it
     /// did (COLMAP): outputs map back through it.
     pub capture: Option<CaptureFrame>,
-}
-
-/// The similarity a reader applied to a capture's coordinates:
-/// `p_scene = scale * rotation * (p_capture - centre)`. Directions turn by
-/// `rotation`, lengths (and prismatic joint values) scale by `scale`,
-/// angles stay.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct CaptureFrame {
-    /// Scene units per capture unit.
-    pub scale: f64,
-    /// Rotation from capture to scene axes.
-    pub rotation: glam::DMat3,
-    /// The capture point that becomes the scene origin.
-    pub centre: DVec3,
-}
-
-impl CaptureFrame {
-    /// A capture point in the scene frame.
-    pub fn point_into(&self, p: DVec3) -> DVec3 {
-        self.scale * (self.rotation * (p - self.centre))
-    }
-
-    /// A scene point in the capture frame.
-    pub fn point_from(&self, p: DVec3) -> DVec3 {
-        self.rotation.transpose() * (p / self.scale) + self.centre
-    }
-
-    /// A scene direction in the capture frame.
-    pub fn direction_from(&self, d: DVec3) -> DVec3 {
-        self.rotation.transpose() * d
-    }
-
-    /// A scene length (or prismatic value) in capture units.
-    pub fn length_from(&self, v: f64) -> f64 {
-        v / self.scale
-    }
-
-    /// A capture world-to-camera pose as a scene one: the camera keeps its
-    /// axes and its centre moves with the points.
-    pub fn pose_into(&self, w2c: &screwsplat_math::Rigid) -> screwsplat_math::Rigid {
-        // x_cam = R_c (p - c)/... : with p = R^T q / s + centre,
-        // x_cam = R_c R^T q / s + (R_c centre + t); scaling the camera frame
-        // by s keeps the image: x_cam' = R_c R^T q + s (R_c centre + t).
-        let r = w2c.rotation * self.rotation.transpose();
-        let t = self.scale * (w2c.rotation * self.centre + w2c.translation);
-        screwsplat_math::Rigid::new(r, t)
-    }
 }
 
 /// How close two joint values must be to count as the same configuration:

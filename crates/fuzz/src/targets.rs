@@ -396,6 +396,8 @@ impl Report {
             threads: 2,
             dataset: "data".into(),
             extra: serde_json::json!({"preset": "fast"}),
+            capture: None,
+            capture_joints: Vec::new(),
         };
         let seeds = vec![serde_json::to_vec_pretty(&report)?];
         let target = Self { dir, model, seeds };

@@ -5,11 +5,13 @@
 #![warn(missing_docs)]
 
 pub mod camera;
+pub mod capture;
 pub mod rig;
 pub mod rigid;
 pub mod screw;
 
 pub use camera::{Camera, Intrinsics};
+pub use capture::CaptureFrame;
 pub use glam;
 pub use rig::{RigSpec, paper_rig};
 pub use rigid::{Rigid, RigidError};

@@ -9,7 +9,7 @@
 use crate::error::{Result, RunError};
 use crate::paths::RunPaths;
 use glam::DVec3;
-use screwsplat_math::JointKind;
+use screwsplat_math::{CaptureFrame, JointKind};
 use screwsplat_model::{Model, load_model};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -106,6 +106,45 @@ pub struct RunReport {
     /// Anything else (configuration, preset).
     #[serde(default)]
     pub extra: serde_json::Value,
+    /// The similarity the dataset's reader applied to bring the capture
+    /// into the scene frame (COLMAP), where it applied one: `joints` are
+    /// in the scene frame, as the model is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capture: Option<CaptureFrame>,
+    /// `joints` in the capture's frame and units, where `capture` is set.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub capture_joints: Vec<JointReport>,
+}
+
+impl RunReport {
+    /// Records the capture's similarity and the joints in its frame
+    /// (`capture_joints`), or clears both.
+    pub fn set_capture(&mut self, capture: Option<CaptureFrame>) {
+        self.capture = capture;
+        self.capture_joints = match &capture {
+            Some(c) => self.joints.iter().map(|j| j.in_capture(c)).collect(),
+            None => Vec::new(),
+        };
+    }
+}
+
+impl JointReport {
+    /// The joint in the capture's frame and units: its axis turned and its
+    /// origin moved back through `c`, prismatic values and limits scaled;
+    /// revolute values stay.
+    pub fn in_capture(&self, c: &CaptureFrame) -> JointReport {
+        let value = |v: f64| match self.kind {
+            JointKind::Revolute => v,
+            JointKind::Prismatic => c.length_from(v),
+        };
+        JointReport {
+            axis: c.direction_from(DVec3::from_array(self.axis)).to_array(),
+            origin: c.point_from(DVec3::from_array(self.origin)).to_array(),
+            angles: self.angles.iter().map(|v| value(*v)).collect(),
+            limits: self.limits.map(value),
+            ..self.clone()
+        }
+    }
 }
 
 /// Reads a `report.json`.
@@ -282,6 +321,45 @@ mod tests {
     use super::*;
 
     #[test]
+    fn joints_go_back_to_the_capture_frame_with_lengths_scaled_and_angles_kept() {
+        let c = CaptureFrame {
+            scale: 0.5,
+            rotation: glam::DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2),
+            centre: DVec3::new(1.0, 2.0, 3.0),
+        };
+        let hinge = JointReport {
+            kind: JointKind::Revolute,
+            axis: [1.0, 0.0, 0.0],
+            origin: [0.0, 0.5, 0.0],
+            angles: vec![0.1, 0.7],
+            limits: [0.1, 0.7],
+            confidence: 0.9,
+            screw: 0,
+            gaussians: 10,
+            fold_cost: None,
+            part_share: None,
+            weak: false,
+        };
+        let h = hinge.in_capture(&c);
+        let near = |a: [f64; 3], b: [f64; 3]| (DVec3::from(a) - DVec3::from(b)).length() < 1e-12;
+        assert!(near(h.axis, [0.0, -1.0, 0.0]), "{:?}", h.axis);
+        assert!(near(h.origin, [2.0, 2.0, 3.0]), "{:?}", h.origin);
+        assert_eq!(h.angles, hinge.angles);
+        let slide = JointReport {
+            kind: JointKind::Prismatic,
+            ..hinge.clone()
+        };
+        let s = slide.in_capture(&c);
+        assert_eq!((s.angles.clone(), s.limits), (vec![0.2, 1.4], [0.2, 1.4]));
+        let mut r: RunReport = serde_json::from_str(r#"{"joints": []}"#).unwrap();
+        r.joints = vec![hinge, slide];
+        r.set_capture(Some(c));
+        assert_eq!(r.capture_joints, vec![h, s]);
+        r.set_capture(None);
+        assert!(r.capture_joints.is_empty());
+    }
+
+    #[test]
     fn reads_the_fields_it_needs_and_ignores_the_rest() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("report.json");
@@ -337,6 +415,8 @@ mod tests {
             threads: 2,
             dataset: "d".into(),
             extra: serde_json::json!({"a": 1}),
+            capture: None,
+            capture_joints: Vec::new(),
         };
         let text = serde_json::to_string(&r).unwrap();
         assert!(text.contains("\"type\":\"revolute\""), "{text}");
@@ -365,6 +445,8 @@ mod tests {
             threads: 1,
             dataset: "d".into(),
             extra: serde_json::Value::Null,
+            capture: None,
+            capture_joints: Vec::new(),
         };
         (m, report)
     }

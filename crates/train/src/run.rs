@@ -467,6 +467,7 @@ pub fn fit(
             message: e.to_string(),
         })?;
     crate::report::mark_evidence(&mut rep.joints, &t.folds.kept_costs, &coverage);
+    rep.set_capture(t.dataset.capture);
     if p.proposals.exists() {
         let text =
             std::fs::read_to_string(&p.proposals).map_err(|e| TrainError::io(&p.proposals, e))?;
@@ -720,5 +721,7 @@ fn report(
             "starts": starts,
             "profile": crate::profile::to_json(phase_time),
         }),
+        capture: None,
+        capture_joints: Vec::new(),
     }
 }
