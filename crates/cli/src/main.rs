@@ -113,6 +113,11 @@ pub(crate) struct RunFolderArgs {
     /// uniform, as in the paper.
     #[arg(long)]
     pub(crate) init_ply: Option<PathBuf>,
+    /// Start from the points of the dataset's COLMAP model (`points3D`),
+    /// moved into the scene frame, instead of random Gaussians, as 3DGS
+    /// starts from structure from motion (COLMAP datasets only).
+    #[arg(long, conflicts_with = "init_ply")]
+    pub(crate) init_points: bool,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -242,31 +247,53 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
         Command::Fit(a) => {
             let ds = read_dataset(&a.dataset)?;
             warn_about(&ds);
+            let screws = match a.train.spawn {
+                Some(_) => 1,
+                None => a.train.revolute_screws + a.train.prismatic_screws,
+            };
+            let sh = ((a.train.sh_degree + 1) * (a.train.sh_degree + 1)) as usize;
+            use screwsplat_model::splats::{ImportOptions, Parts, Splats, import_ply};
+            let import = ImportOptions {
+                n_parts: screws + 1,
+                sh_coeffs: Some(sh),
+                ..Default::default()
+            };
             let init = match &a.run.init_ply {
-                None => None,
-                Some(p) => {
-                    let screws = match a.train.spawn {
-                        Some(_) => 1,
-                        None => a.train.revolute_screws + a.train.prismatic_screws,
+                Some(p) => Some(
+                    import_ply(p, &Parts::Uniform, &import)
+                        .with_context(|| format!("cannot start from {}", p.display()))?,
+                ),
+                None if a.run.init_points => {
+                    use screwsplat_data::colmap::{read_sparse, seed_points, sparse_dir};
+                    let (Some(capture), Some(dir)) = (ds.capture, sparse_dir(&a.dataset)) else {
+                        bail!(
+                            "--init-points starts from a COLMAP model's points3D, and {} is not a COLMAP dataset",
+                            a.dataset.display()
+                        );
                     };
-                    let sh = ((a.train.sh_degree + 1) * (a.train.sh_degree + 1)) as usize;
-                    use screwsplat_model::splats::{ImportOptions, Parts, import_ply};
-                    let opts = ImportOptions {
-                        n_parts: screws + 1,
-                        sh_coeffs: Some(sh),
-                        ..Default::default()
-                    };
+                    let points: Vec<([f32; 3], [f32; 3])> =
+                        seed_points(&read_sparse(&dir)?, &capture)
+                            .into_iter()
+                            .map(|(p, c)| (p.map(|v| v as f32), c))
+                            .collect();
+                    if points.is_empty() {
+                        bail!("--init-points: {} has no points3D", dir.display());
+                    }
                     Some(
-                        import_ply(p, &Parts::Uniform, &opts)
-                            .with_context(|| format!("cannot start from {}", p.display()))?,
+                        Splats::from_points(&points)
+                            .and_then(|s| s.to_part_gaussians(&Parts::Uniform, &import))
+                            .with_context(|| {
+                                format!("cannot start from the points in {}", dir.display())
+                            })?,
                     )
                 }
+                None => None,
             };
             let rep = fit_dataset(
                 &ds,
                 &a.dataset,
                 &a.run.out,
-                a.train.clone(),
+                a.train.clone().with_preset_defaults(&given),
                 a.run.resume,
                 a.run.force,
                 cli.quiet,

@@ -431,3 +431,172 @@ fn splat_fits_one_configuration_holds_out_views_and_writes_a_ply() {
     let (ok, _, err) = fit(&["--test-every", "1", "--force"]);
     assert!(!ok && err.contains("leaves no training view"), "{err}");
 }
+
+/// Whether `python3` with pycolmap runs; `false` after saying the test is
+/// skipped, a failure where CI requires it (`SCREWSPLAT_REQUIRE_PYTHON`).
+fn pycolmap(test: &str) -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import pycolmap"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var_os("SCREWSPLAT_REQUIRE_PYTHON").is_none(),
+            "{test}: python3 with pycolmap is required (SCREWSPLAT_REQUIRE_PYTHON is set): pip install pycolmap"
+        );
+        eprintln!("{test}: SKIPPED: python3 with pycolmap is not available (pip install pycolmap)");
+    }
+    ok
+}
+
+#[test]
+fn a_colmap_capture_is_described_and_fitted_from_its_points() {
+    if !pycolmap("a_colmap_capture_is_described_and_fitted_from_its_points") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let synth = dir.path().join("synth");
+    let (ok, _, err) = screwsplat(&[
+        "synth",
+        "laptop",
+        "--out",
+        synth.to_str().unwrap(),
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--views",
+        "8",
+        "--configs",
+        "2",
+        "-q",
+    ]);
+    assert!(ok, "{err}");
+    // The synthetic laptop as a COLMAP capture: its cameras, its images in
+    // a folder per configuration and its surface as points3D.
+    let ds = screwsplat_data::read_dataset(&synth).unwrap();
+    let root = dir.path().join("capture");
+    let k = ds.configurations[0].frames[0].camera.intrinsics;
+    let mut images = Vec::new();
+    for (ci, c) in ds.configurations.iter().enumerate() {
+        for f in &c.frames {
+            let name = format!("state_{ci}/{}.png", f.name);
+            let p = root.join("images").join(&name);
+            std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+            f.image.save(&p).unwrap();
+            let pose = f.camera.world_to_camera;
+            let q = screwsplat_math::glam::DQuat::from_mat3(&pose.rotation);
+            images.push(format!(
+                r#"{{"id": {}, "camera_id": 1, "name": "{name}", "qvec": [{}, {}, {}, {}], "tvec": [{}, {}, {}]}}"#,
+                images.len() + 1,
+                q.w,
+                q.x,
+                q.y,
+                q.z,
+                pose.translation.x,
+                pose.translation.y,
+                pose.translation.z
+            ));
+        }
+    }
+    let points: Vec<String> = ds.ground_truth.as_ref().unwrap().samples[0]
+        .points
+        .iter()
+        .take(300)
+        .map(|p| {
+            format!(
+                r#"{{"xyz": [{}, {}, {}], "rgb": [128, 128, 128]}}"#,
+                p.x, p.y, p.z
+            )
+        })
+        .collect();
+    let spec = format!(
+        r#"{{"cameras": [{{"id": 1, "model": "PINHOLE", "width": {}, "height": {}, "params": [{}, {}, {}, {}]}}], "images": [{}], "points": [{}]}}"#,
+        k.width,
+        k.height,
+        k.fx,
+        k.fy,
+        k.cx,
+        k.cy,
+        images.join(","),
+        points.join(",")
+    );
+    let written = dir.path().join("written");
+    std::fs::create_dir_all(&written).unwrap();
+    std::fs::write(written.join("spec.json"), spec).unwrap();
+    let o = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../data/tests/colmap/write_model.py"
+        ))
+        .arg(written.join("spec.json"))
+        .arg(&written)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::rename(written.join("text"), root.join("sparse")).unwrap();
+
+    let (ok, out, err) = screwsplat(&["info", root.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("format: colmap") && out.contains("normalised from the capture"),
+        "{out}"
+    );
+    assert!(
+        out.contains("state_0: 8 views") && out.contains("state_1: 8 views"),
+        "{out}"
+    );
+
+    // --init-points needs a COLMAP model, and is not --init-ply.
+    let run = dir.path().join("run");
+    let (ok, _, err) = screwsplat(&[
+        "fit",
+        synth.to_str().unwrap(),
+        "--init-points",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("not a COLMAP dataset"), "{err}");
+    let (ok, _, err) = screwsplat(&[
+        "fit",
+        root.to_str().unwrap(),
+        "--init-points",
+        "--init-ply",
+        "x.ply",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--init-ply"), "{err}");
+    let (ok, _, err) = screwsplat(&[
+        "fit",
+        root.to_str().unwrap(),
+        "--init-points",
+        "--iterations",
+        "200",
+        "--revolute-screws",
+        "1",
+        "--prismatic-screws",
+        "1",
+        "--starts",
+        "1",
+        "--propose-screws",
+        "false",
+        "--out",
+        run.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(ok, "{err}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["capture"]["scale"].as_f64().unwrap() > 0.0,
+        "{report}"
+    );
+    // The fit started from the 300 points, not from the 10,000 random
+    // Gaussians of a fresh start: at the first record, a few densification
+    // steps later, it holds a few hundred.
+    let log = std::fs::read_to_string(run.join("train_log.jsonl")).unwrap();
+    let first: serde_json::Value = serde_json::from_str(log.lines().next().unwrap()).unwrap();
+    let n = first["gaussians"].as_u64().unwrap();
+    assert!((300..2000).contains(&n), "{first}");
+}

@@ -81,6 +81,34 @@ pub struct Splats {
 }
 
 impl Splats {
+    /// Gaussians seeded at coloured points (colours in `[0, 1]`), as 3DGS
+    /// starts from a structure-from-motion model: opacity
+    /// [`DEFAULT_OPACITY`], isotropic scales from the nearest-neighbour
+    /// distances, identity rotations, SH degree 0.
+    pub fn from_points(points: &[([f32; 3], [f32; 3])]) -> Result<Self> {
+        if points.is_empty() {
+            return Err(invalid("no points to start from"));
+        }
+        let means: Vec<[f32; 3]> = points.iter().map(|p| p.0).collect();
+        let log_scales = nearest_neighbour_log_scales(&means)
+            .into_iter()
+            .map(|v| [v; 3])
+            .collect();
+        let s = Self {
+            quats: vec![[1.0, 0.0, 0.0, 0.0]; means.len()],
+            log_scales,
+            opacity_logits: vec![(DEFAULT_OPACITY / (1.0 - DEFAULT_OPACITY)).ln(); means.len()],
+            sh: points
+                .iter()
+                .flat_map(|p| p.1.map(|c| (c - 0.5) / SH_C0))
+                .collect(),
+            sh_coeffs: 1,
+            means,
+        };
+        s.validate()?;
+        Ok(s)
+    }
+
     /// Number of Gaussians.
     pub fn len(&self) -> usize {
         self.means.len()
@@ -609,6 +637,27 @@ fn decode(bytes: &[u8]) -> std::result::Result<Splats, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn points_seed_gaussians_as_a_point_cloud_file_does() {
+        let pts = [
+            ([0.0, 0.0, 0.0], [1.0, 0.5, 0.0]),
+            ([0.1, 0.0, 0.0], [0.0, 0.0, 1.0]),
+        ];
+        let s = Splats::from_points(&pts).unwrap();
+        let ply = b"ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
+            property float z\nproperty float red\nproperty float green\nproperty float blue\n\
+            end_header\n0 0 0 1 0.5 0\n0.1 0 0 0 0 1\n";
+        let from_file = decode_ply(ply).unwrap();
+        assert_eq!(s.means, from_file.means);
+        assert_eq!(s.log_scales, from_file.log_scales);
+        assert_eq!(s.opacity_logits, from_file.opacity_logits);
+        for (a, b) in s.sh.iter().zip(&from_file.sh) {
+            assert!((a - b).abs() < 1e-6);
+        }
+        assert!(Splats::from_points(&[]).is_err());
+        assert!(Splats::from_points(&[([f32::NAN, 0.0, 0.0], [0.0; 3])]).is_err());
+    }
 
     /// `n` Gaussians with every parameter distinct and SH degree 3.
     fn splats(n: usize) -> Splats {

@@ -14,7 +14,14 @@ pub enum Preset {
     Paper,
     /// The official schedule scaled down in proportion for two CPU cores.
     Fast,
+    /// `fast` with the paper's setting for real captures: parsimony weight
+    /// [`REAL_BETA`] where `--beta` is not given (the paper's real-world
+    /// experiment: 16 views on a partial hemisphere, SAM masks).
+    Real,
 }
+
+/// The parsimony weight of the paper's real-world experiment.
+pub const REAL_BETA: f32 = 0.005;
 
 /// ScrewSpawn ablation: one screw of a known type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -493,6 +500,16 @@ impl TrainConfig {
         (a + (b - a) * t).exp() as f32
     }
 
+    /// The configuration with its preset's settings in place of the
+    /// defaults of the fields not in `given` (their serde names, as
+    /// [`crate::FitOptions::given`] holds them): `real` sets `beta`.
+    pub fn with_preset_defaults(mut self, given: &[String]) -> Self {
+        if self.preset == Preset::Real && !given.iter().any(|g| g == "beta") {
+            self.beta = REAL_BETA;
+        }
+        self
+    }
+
     /// Training steps of the whole fit: every start up to the comparison
     /// step, then the chosen one to the end.
     pub fn fit_steps(&self) -> u64 {
@@ -504,7 +521,7 @@ impl TrainConfig {
     pub fn angle_lr_scale(&self) -> f32 {
         self.angle_lr_scale.unwrap_or(match self.preset {
             Preset::Paper => 1.0,
-            Preset::Fast => 2.0,
+            Preset::Fast | Preset::Real => 2.0,
         })
     }
 
@@ -513,7 +530,7 @@ impl TrainConfig {
     pub fn resolved(&self) -> Schedule {
         let iterations = self.iterations.unwrap_or(match self.preset {
             Preset::Paper => PAPER_ITERATIONS,
-            Preset::Fast => FAST_ITERATIONS,
+            Preset::Fast | Preset::Real => FAST_ITERATIONS,
         });
         let f = if self.absolute_schedule {
             1.0
@@ -678,5 +695,21 @@ mod tests {
         c.preset = Preset::Paper;
         c.angle_lr_scale = None;
         assert_eq!((c.motion_lr_scale(), c.angle_lr_scale()), (1.0, 1.0));
+    }
+
+    #[test]
+    fn the_real_preset_is_the_fast_schedule_with_the_real_beta_unless_given() {
+        let fast = TrainConfig::default();
+        let real = TrainConfig {
+            preset: Preset::Real,
+            ..TrainConfig::default()
+        };
+        assert_eq!(real.resolved(), fast.resolved());
+        assert_eq!(real.angle_lr_scale(), fast.angle_lr_scale());
+        assert_eq!(real.clone().with_preset_defaults(&[]).beta, REAL_BETA);
+        let mut given = real.clone();
+        given.beta = 0.003;
+        assert_eq!(given.with_preset_defaults(&["beta".into()]).beta, 0.003);
+        assert_eq!(fast.with_preset_defaults(&[]).beta, 0.002);
     }
 }
