@@ -109,8 +109,9 @@ pub struct TrainConfig {
     pub min_range_prismatic: f64,
     /// At the pruning step, also fold away each screw whose Gaussians can go
     /// to the base or to a parallel screw of the same type while the image
-    /// loss rises by at most this fraction; 0 turns it off and keeps the
-    /// official pruning alone.
+    /// loss rises by at most this fraction (a part every configuration
+    /// shows goes to the base only within 5 %); 0 turns it off and keeps
+    /// the official pruning alone.
     #[arg(long, default_value_t = 0.15, value_parser = non_negative, help_heading = "Screws")]
     pub fold_tolerance: f64,
     /// After the fold search, split each screw whose part moves as two (two

@@ -4,6 +4,7 @@
 use crate::adam::{Group, ModelOptimizer};
 use crate::config::{Schedule, Spawn, TrainConfig};
 use crate::densify::{DensifyConfig, DensifyStats, densify_and_prune, reset_opacity};
+use crate::fold::hidden_share;
 use crate::grads::Grads;
 use crate::log::LogRecord;
 use crate::profile::{Stage, StageTimes};
@@ -858,17 +859,6 @@ fn second_look_suspects(
         .collect();
     suspects.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     suspects
-}
-
-/// How hidden a part is: its smallest coverage over the configurations as
-/// a share of its largest (0 for a part out of sight in some
-/// configuration, as a screw that only hides a face carries it).
-fn hidden_share(coverage: &[f64]) -> f64 {
-    let most = coverage.iter().cloned().fold(0.0, f64::max);
-    if most <= 0.0 {
-        return 0.0;
-    }
-    coverage.iter().cloned().fold(f64::INFINITY, f64::min) / most
 }
 
 /// What follows the structural changes of the pruning step: with joint

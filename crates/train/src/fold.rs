@@ -16,6 +16,13 @@
 //! training views (screened on a third of them, the cheapest measured on
 //! all), the cheapest fold is applied when its relative loss
 //! increase is below a tolerance, and this repeats until no fold is cheap.
+//! Holding a part still (a fold into the base) is judged more strictly
+//! when every configuration shows the part
+//! ([`SHOWN_INTO_BASE_TOLERANCE`]): the spurious screws folded so carry
+//! little or hide in some configuration, while a real part seen in every
+//! configuration that moves only a little between them (a door turning
+//! 8.5 degrees between the two configurations of a capture) still costs
+//! 10 % or more to hold still.
 
 use rayon::prelude::*;
 use screwsplat_data::Dataset;
@@ -37,6 +44,11 @@ pub struct FoldConfig {
     pub max_axis_deg: f64,
     /// Weight of D-SSIM in the loss.
     pub lambda_dssim: f32,
+    /// Largest relative loss increase of a fold into the base for a part
+    /// every configuration shows (its [`hidden_share`] above
+    /// [`crate::fit::HIDDEN_PART_SHARE`]); `tolerance` applies to every
+    /// other fold.
+    pub shown_into_base_tolerance: f64,
 }
 
 impl Default for FoldConfig {
@@ -45,6 +57,7 @@ impl Default for FoldConfig {
             tolerance: 0.15,
             max_axis_deg: 30.0,
             lambda_dssim: 0.2,
+            shown_into_base_tolerance: SHOWN_INTO_BASE_TOLERANCE,
         }
     }
 }
@@ -295,6 +308,23 @@ const REVALUE_MAX_SCREWS: usize = 6;
 /// into a screw that moves differently can lower the loss and still be
 /// the wrong one (a door folded into the far hinge that showed it open).
 const EAGER_FOLD_COST: f64 = 0.02;
+
+/// Default [`FoldConfig::shown_into_base_tolerance`]. A part every
+/// configuration shows that costs more than this to hold still moves
+/// visibly: the Blender cabinet's door, turning 8.5 degrees between the two
+/// configurations it was shown in, cost 10 % to 13 % to fold into the base.
+pub const SHOWN_INTO_BASE_TOLERANCE: f64 = 0.05;
+
+/// How hidden a part is: its smallest coverage over the configurations as
+/// a share of its largest (0 for a part out of sight in some
+/// configuration, as a screw that only hides a face carries it).
+pub(crate) fn hidden_share(coverage: &[f64]) -> f64 {
+    let most = coverage.iter().cloned().fold(0.0, f64::max);
+    if most <= 0.0 {
+        return 0.0;
+    }
+    coverage.iter().cloned().fold(f64::INFINITY, f64::min) / most
+}
 /// Grid points over a full turn when a revolute value is searched (15
 /// degree steps; the joint refinement after pruning does the rest).
 const REVALUE_TURN_STEPS: usize = 24;
@@ -640,15 +670,17 @@ pub struct SecondLook {
     pub folded: bool,
 }
 
-/// The cheapest fold over all screws (its loss on every view, the screw,
-/// the target and the folded model) and each screw's cheapest relative
-/// cost, with values searched or not.
+/// The cheapest fold over all screws that its screw's tolerance allows
+/// (its loss on every view, the screw, the target and the folded model)
+/// and each screw's cheapest relative cost, with values searched or not.
 type Cheapest = (Option<(f64, usize, FoldTarget, Model)>, Vec<f64>);
 
+#[allow(clippy::too_many_arguments)]
 fn cheapest_folds(
     model: &Model,
     revalue: Revalue,
     before: f64,
+    shown: &[bool],
     views: &FoldViews<'_>,
     raster: &RasterConfig,
     ropts: &ReplicateOptions,
@@ -660,15 +692,25 @@ fn cheapest_folds(
         if model.screws.items[j].fixed_confidence {
             continue;
         }
+        let shown = shown.get(j).copied().unwrap_or(false);
         let shortlist = shortlist(model, j, revalue, false, views, raster, ropts, cfg)?;
         // A fold dearer than this screw's cheapest so far changes
-        // neither its cost nor the best fold.
+        // neither its cost nor the best fold, unless that cheapest one was
+        // a fold into the base its tolerance does not allow.
         let mut cheapest = f64::INFINITY;
         for (_, target, trial) in shortlist {
             let loss = views.loss_of(&trial, None, 1, cheapest, raster, ropts, cfg.lambda_dssim)?;
-            cheapest = cheapest.min(loss);
             *cost = cost.min(loss / before.max(1e-12) - 1.0);
-            if best.as_ref().is_none_or(|b| loss < b.0) {
+            let into_base = matches!(target, FoldTarget::Base { .. });
+            let allowed = if shown && into_base {
+                loss <= before * (1.0 + cfg.shown_into_base_tolerance.min(cfg.tolerance))
+            } else {
+                true
+            };
+            if !(shown && into_base) || allowed {
+                cheapest = cheapest.min(loss);
+            }
+            if allowed && best.as_ref().is_none_or(|b| loss < b.0) {
                 best = Some((loss, j, target, trial));
             }
         }
@@ -694,11 +736,24 @@ pub fn fold_redundant(
     let lambda = cfg.lambda_dssim;
     loop {
         let before = views.loss(model, raster, ropts, lambda)?;
+        let shown: Vec<bool> = views
+            .part_coverage(model, raster, ropts)?
+            .iter()
+            .map(|c| hidden_share(c) > crate::fit::HIDDEN_PART_SHARE)
+            .collect();
         let revalue = revalue_for(model);
         let mut plain = None;
         if revalue == Revalue::Searched {
-            let (b, c) =
-                cheapest_folds(model, Revalue::PlainOnly, before, views, raster, ropts, cfg)?;
+            let (b, c) = cheapest_folds(
+                model,
+                Revalue::PlainOnly,
+                before,
+                &shown,
+                views,
+                raster,
+                ropts,
+                cfg,
+            )?;
             if b.as_ref()
                 .is_some_and(|b| b.0 <= before * (1.0 + EAGER_FOLD_COST))
             {
@@ -709,7 +764,7 @@ pub fn fold_redundant(
             Some(found) => found,
             None => {
                 out.searched_passes += u64::from(revalue == Revalue::Searched);
-                cheapest_folds(model, revalue, before, views, raster, ropts, cfg)?
+                cheapest_folds(model, revalue, before, &shown, views, raster, ropts, cfg)?
             }
         };
         match best {

@@ -450,3 +450,41 @@ fn values_left_in_the_wrong_place_are_searched_back_and_right_ones_stay() {
     assert!(audit.moved.is_empty(), "{audit:?}");
     assert_eq!(model, truth);
 }
+
+#[test]
+fn a_door_every_configuration_shows_turning_a_little_is_not_held_still() {
+    // The door turns 4 degrees between configurations, in noisy images:
+    // holding it still at the median configuration costs about 8 %, within
+    // the general tolerance but above the one for shown parts into the base.
+    let mut truth = scene(false);
+    let vals = [0.2, 0.27, 0.34];
+    for (k, v) in vals.iter().enumerate() {
+        truth.angles.set_angle(k, 0, *v);
+    }
+    let values: Vec<Vec<f64>> = vals.iter().map(|v| vec![*v]).collect();
+    let ds = rendered(&truth, &cameras(), &values, true);
+    let views = FoldViews::new(&ds, 6);
+    let cfg = FoldConfig::default();
+    let mut kept = truth.clone();
+    let search = fold_redundant(&mut kept, &views, &raster(), &ropts(), &cfg).unwrap();
+    assert!(search.applied.is_empty(), "{search:?}");
+    assert_eq!(kept.screws.len(), 1);
+    let cost = search.kept_costs[0];
+    assert!(
+        cost > cfg.shown_into_base_tolerance && cost < cfg.tolerance,
+        "{search:?}"
+    );
+    // With one tolerance for every fold the door is held still.
+    let loose = FoldConfig {
+        shown_into_base_tolerance: cfg.tolerance,
+        ..cfg
+    };
+    let mut folded = truth.clone();
+    let search = fold_redundant(&mut folded, &views, &raster(), &ropts(), &loose).unwrap();
+    assert_eq!(search.applied.len(), 1, "{search:?}");
+    assert!(matches!(
+        search.applied[0].target,
+        screwsplat_model::FoldTarget::Base { .. }
+    ));
+    assert!(folded.screws.is_empty());
+}
