@@ -65,6 +65,7 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             &meshes,
             &UrdfOptions {
                 name,
+                capture: facts.capture,
                 ..UrdfOptions::default()
             },
         )?;

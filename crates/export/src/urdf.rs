@@ -36,7 +36,7 @@
 use crate::error::{ExportError, Result, create_dir};
 use glam::DVec3;
 use screwsplat_geometry::Mesh;
-use screwsplat_math::JointKind;
+use screwsplat_math::{CaptureFrame, JointKind};
 use screwsplat_model::Model;
 use screwsplat_run::{JointReport, MeshOptions, RunError, Selection, mesh_model, write_atomic};
 use std::fmt::Write as _;
@@ -82,15 +82,51 @@ pub struct UrdfOptions {
     pub effort: f64,
     /// Joint velocity limit written (not observable; a placeholder).
     pub velocity: f64,
+    /// Where the fit's dataset was a capture moved into the scene frame
+    /// (COLMAP, [`screwsplat_run::RunReport::capture`]): the URDF is
+    /// written back in the capture's frame and units.
+    pub capture: Option<CaptureFrame>,
 }
 
 impl Default for UrdfOptions {
-    /// Name `object`, effort 10, velocity 1.
+    /// Name `object`, effort 10, velocity 1, the scene frame.
     fn default() -> Self {
         Self {
             name: "object".into(),
             effort: 10.0,
             velocity: 1.0,
+            capture: None,
+        }
+    }
+}
+
+/// Joints and link meshes moved from the scene frame into the capture's:
+/// the base's meshes point by point, a part's meshes (relative to its
+/// joint's origin) turned and scaled, prismatic limits scaled.
+fn into_capture(c: &CaptureFrame, checked: &mut [Checked], links: &mut [Link]) {
+    for j in checked.iter_mut() {
+        j.origin = c.point_from(j.origin);
+        j.axis = c.direction_from(j.axis);
+        if j.kind == JointKind::Prismatic {
+            j.lower = c.length_from(j.lower);
+            j.upper = c.length_from(j.upper);
+            for v in &mut j.angles {
+                *v = c.length_from(*v);
+            }
+        }
+    }
+    for link in links.iter_mut() {
+        let base = link.name == "base_link";
+        for (_, mesh) in &mut link.geometry {
+            for v in &mut mesh.vertices {
+                let p = DVec3::from_array(v.map(f64::from));
+                let q = if base {
+                    c.point_from(p)
+                } else {
+                    c.direction_from(p) / c.scale
+                };
+                *v = q.as_vec3().to_array();
+            }
         }
     }
 }
@@ -272,8 +308,17 @@ pub fn write_urdf(
     let checked = check_joints(model, joints)?;
     let by_part = meshes_by_part(model, meshes)?;
     let mut notes = Vec::new();
-    let links = plan_links(&by_part, &checked, &mut notes);
-    let xml = urdf_xml(name, &links, &checked, opts, &size_note(model, &by_part));
+    let mut checked = checked;
+    let mut links = plan_links(&by_part, &checked, &mut notes);
+    let mut size = size_note(model, &by_part);
+    if let Some(c) = &opts.capture {
+        into_capture(c, &mut checked, &mut links);
+        size = format!(
+            "{size} (scene units; {} capture units each)",
+            c.length_from(1.0)
+        );
+    }
+    let xml = urdf_xml(name, &links, &checked, opts, &size);
 
     let mut mesh_files = Vec::new();
     create_dir(&dir.join("meshes"))?;
@@ -457,12 +502,20 @@ fn urdf_xml(
         "<!-- Articulated object recovered from images by ScrewSplat: {} joint(s).",
         checked.len()
     );
-    let _ = writeln!(
-        x,
-        "     Lengths are in the scene units of the fit, those of the dataset's cameras \
-         (metres for datasets made by screwsplat synth, which scales objects to a 0.4 m \
-         largest side unless told otherwise)."
-    );
+    if opts.capture.is_some() {
+        let _ = writeln!(
+            x,
+            "     Lengths and frames are those of the capture the dataset was read from \
+             (its COLMAP model's), into which the fit's scene frame is mapped back."
+        );
+    } else {
+        let _ = writeln!(
+            x,
+            "     Lengths are in the scene units of the fit, those of the dataset's cameras \
+             (metres for datasets made by screwsplat synth, which scales objects to a 0.4 m \
+             largest side unless told otherwise)."
+        );
+    }
     let _ = writeln!(x, "     {size_note}");
     let _ = writeln!(
         x,
@@ -643,6 +696,80 @@ mod tests {
                     let want = motion.transform_point(DVec3::from_array(w.map(f64::from)));
                     assert!(
                         (got - want).length() < 1e-6,
+                        "joint {} at {t}: {got} vs {want}",
+                        j.screw
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_capture_urdf_moves_parts_where_the_capture_sees_them() {
+        let model = test_model();
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
+        let c = CaptureFrame {
+            scale: 0.25,
+            rotation: DMat3::from_rotation_x(0.9) * DMat3::from_rotation_z(-0.4),
+            centre: DVec3::new(3.0, -1.0, 2.0),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let meshes = meshes();
+        let opts = UrdfOptions {
+            capture: Some(c),
+            ..UrdfOptions::default()
+        };
+        let r = write_urdf(dir.path(), &model, &joints, &meshes, &opts).unwrap();
+        let text = std::fs::read_to_string(&r.urdf).unwrap();
+        assert!(text.contains("those of the capture"), "{text}");
+        let robot = urdf_rs::read_file(&r.urdf).unwrap();
+        let base = robot.links.iter().find(|l| l.name == "base_link").unwrap();
+        let urdf_rs::Geometry::Mesh { filename, .. } = &base.visual[0].geometry else {
+            panic!();
+        };
+        for (l, w) in read_obj(&dir.path().join(filename))
+            .iter()
+            .zip(&meshes[0].mesh.vertices)
+        {
+            let want = c.point_from(DVec3::from_array(w.map(f64::from)));
+            assert!((*l - want).length() < 1e-5, "{l} vs {want}");
+        }
+        for j in &joints {
+            let screw = model.screws.screw(j.screw);
+            let uj = robot
+                .joints
+                .iter()
+                .find(|u| u.name == format!("joint_{}", j.screw))
+                .unwrap();
+            let axis = DVec3::from_array(uj.axis.xyz.0);
+            let origin = DVec3::from_array(uj.origin.xyz.0);
+            let link = robot
+                .links
+                .iter()
+                .find(|l| l.name == uj.child.link)
+                .unwrap();
+            let urdf_rs::Geometry::Mesh { filename, .. } = &link.visual[0].geometry else {
+                panic!();
+            };
+            let local = read_obj(&dir.path().join(filename));
+            let world = &meshes[j.screw + 1].mesh.vertices;
+            // Scene value t is capture value t (revolute) or t / scale.
+            for t in [0.0, 0.2, -0.3] {
+                let tc = match j.kind {
+                    JointKind::Revolute => t,
+                    JointKind::Prismatic => c.length_from(t),
+                };
+                let motion = screw.exp(t);
+                for (l, w) in local.iter().zip(world) {
+                    let in_joint = match uj.joint_type {
+                        urdf_rs::JointType::Revolute => DQuat::from_axis_angle(axis, tc) * *l,
+                        _ => *l + axis * tc,
+                    };
+                    let got = origin + in_joint;
+                    let want =
+                        c.point_from(motion.transform_point(DVec3::from_array(w.map(f64::from))));
+                    assert!(
+                        (got - want).length() < 1e-5,
                         "joint {} at {t}: {got} vs {want}",
                         j.screw
                     );
