@@ -145,6 +145,10 @@ fn a_drawer_captured_in_another_frame_comes_back_in_that_frame() {
         "values {:?} vs {truth_values:?}",
         j.angles
     );
+    eprintln!(
+        "capture frame: axis {:.3} deg off, values within {:.4} capture units (travel {travel:.3}), {:.0} s",
+        m.angle_error_deg, c[0].value_error, rep.seconds
+    );
     // The saved report says the same (to the last digits JSON keeps).
     let saved = screwsplat_run::read_report(&dir.path().join("report.json")).unwrap();
     let (a, b) = (saved.capture.unwrap(), rep.capture.unwrap());
