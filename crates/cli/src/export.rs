@@ -38,6 +38,22 @@ pub struct ExportArgs {
     /// Depth height for the part meshes.
     #[arg(long, default_value_t = 240, value_parser = crate::args::side)]
     pub mesh_height: u32,
+    /// With --urdf: most triangles of each link's visual mesh (simplified
+    /// by vertex clustering; collision shapes are convex hulls).
+    #[arg(long, default_value_t = screwsplat_export::urdf::DEFAULT_MAX_TRIANGLES as u64,
+          value_parser = clap::value_parser!(u64).range(4..=100_000_000))]
+    pub max_triangles: u64,
+    /// With --urdf: mass per cubic unit of the URDF's lengths for the
+    /// inertials (500: kg per cubic metre where the units are metres).
+    #[arg(long, default_value_t = screwsplat_export::urdf::DEFAULT_DENSITY, value_parser = positive_density)]
+    pub density: f64,
+}
+
+fn positive_density(s: &str) -> std::result::Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("{s} is not a positive density")),
+    }
 }
 
 /// Runs `export`.
@@ -66,6 +82,8 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             &UrdfOptions {
                 name,
                 capture: facts.capture,
+                max_triangles: a.max_triangles as usize,
+                density: a.density,
                 ..UrdfOptions::default()
             },
         )?;

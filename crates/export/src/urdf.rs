@@ -2,7 +2,8 @@
 //! for simulators, planners and robot software.
 //!
 //! # What is written
-//! Into a folder: `<name>.urdf` and `meshes/<link>.obj`.
+//! Into a folder: `<name>.urdf`, `meshes/<link>.obj` and
+//! `meshes/<link>_collision.obj`.
 //!
 //! - One link `base_link` for the static base (part 0), and one link
 //!   `part_<p>` per recovered joint for the part it moves (`p = screw + 1`),
@@ -18,12 +19,16 @@
 //!   value over the training configurations (radians or scene units).
 //!   Effort and velocity cannot be seen in images: they are placeholders
 //!   ([`UrdfOptions`]), stated in a comment.
-//! - Each link's visual and collision geometry is its part's mesh (OBJ),
-//!   expressed in the link's frame: the mesh of the model at all joint
-//!   values 0 (the URDF's zero configuration) minus the joint origin. Part
-//!   meshes of screws without a recovered joint stay fixed to the base as
-//!   extra geometry of `base_link` (with a note). No inertial elements are
-//!   written: masses cannot be seen in images.
+//! - Each link's visual geometry is its part's mesh (OBJ), expressed in
+//!   the link's frame: the mesh of the model at all joint values 0 (the
+//!   URDF's zero configuration) minus the joint origin, simplified to at
+//!   most [`UrdfOptions::max_triangles`] triangles by vertex clustering.
+//!   Its collision geometry is the convex hull of its meshes
+//!   (`meshes/<link>_collision.obj`), and its `inertial` that of the solid
+//!   hull at [`UrdfOptions::density`] (masses cannot be seen in images: the
+//!   density is a stated assumption). Part meshes of screws without a
+//!   recovered joint stay fixed to the base as extra geometry of
+//!   `base_link` (with a note).
 //! - An XML comment states the units and size of the object: lengths are
 //!   the fit's scene units (those of the dataset's cameras; metres for
 //!   datasets made by `synth`), with the bounding box of the meshes.
@@ -35,7 +40,7 @@
 
 use crate::error::{ExportError, Result, create_dir};
 use glam::DVec3;
-use screwsplat_geometry::Mesh;
+use screwsplat_geometry::{MassProperties, Mesh, convex_hull, mass_properties, simplify};
 use screwsplat_math::{CaptureFrame, JointKind};
 use screwsplat_model::Model;
 use screwsplat_run::{JointReport, MeshOptions, RunError, Selection, mesh_model, write_atomic};
@@ -86,16 +91,33 @@ pub struct UrdfOptions {
     /// (COLMAP, [`screwsplat_run::RunReport::capture`]): the URDF is
     /// written back in the capture's frame and units.
     pub capture: Option<CaptureFrame>,
+    /// Most triangles of each visual mesh ([`DEFAULT_MAX_TRIANGLES`]).
+    pub max_triangles: usize,
+    /// Mass per cubic unit of the URDF's lengths, for the inertials
+    /// ([`DEFAULT_DENSITY`]).
+    pub density: f64,
 }
 
+/// Default [`UrdfOptions::max_triangles`]: what simulators draw without
+/// effort, per link.
+pub const DEFAULT_MAX_TRIANGLES: usize = 20_000;
+
+/// Default [`UrdfOptions::density`]: 500 kg per cubic metre (a wooden or
+/// plastic shell's solid hull weighs about this much less than the solid
+/// material would).
+pub const DEFAULT_DENSITY: f64 = 500.0;
+
 impl Default for UrdfOptions {
-    /// Name `object`, effort 10, velocity 1, the scene frame.
+    /// Name `object`, effort 10, velocity 1, the scene frame, at most
+    /// 20,000 triangles a link, density 500.
     fn default() -> Self {
         Self {
             name: "object".into(),
             effort: 10.0,
             velocity: 1.0,
             capture: None,
+            max_triangles: DEFAULT_MAX_TRIANGLES,
+            density: DEFAULT_DENSITY,
         }
     }
 }
@@ -311,6 +333,7 @@ pub fn write_urdf(
     let mut checked = checked;
     let mut links = plan_links(&by_part, &checked, &mut notes);
     let mut size = size_note(model, &by_part);
+    check_simulator_options(opts)?;
     if let Some(c) = &opts.capture {
         into_capture(c, &mut checked, &mut links);
         size = format!(
@@ -318,6 +341,7 @@ pub fn write_urdf(
             c.length_from(1.0)
         );
     }
+    finish_links(&mut links, opts, &mut notes);
     let xml = urdf_xml(name, &links, &checked, opts, &size);
 
     let mut mesh_files = Vec::new();
@@ -326,6 +350,11 @@ pub fn write_urdf(
         for (file, mesh) in &link.geometry {
             let path = dir.join(mesh_path(file));
             mesh.write_obj(&path)?;
+            mesh_files.push(path);
+        }
+        if let Some((hull, _)) = &link.collision {
+            let path = dir.join(mesh_path(&collision_file(&link.name)));
+            hull.write_obj(&path)?;
             mesh_files.push(path);
         }
     }
@@ -389,6 +418,59 @@ struct Link {
     name: String,
     /// Mesh file stem and mesh.
     geometry: Vec<(String, Mesh)>,
+    /// The convex hull of the geometry, and its mass properties.
+    collision: Option<(Mesh, MassProperties)>,
+}
+
+/// Each link's visual meshes simplified and its collision hull and
+/// inertial made, in the frame they are written in.
+fn finish_links(links: &mut [Link], opts: &UrdfOptions, notes: &mut Vec<String>) {
+    for link in links.iter_mut() {
+        // The hull of the full meshes: cluster means lie inside them.
+        let points: Vec<[f32; 3]> = link
+            .geometry
+            .iter()
+            .flat_map(|(_, m)| m.vertices.iter().copied())
+            .collect();
+        for (_, mesh) in &mut link.geometry {
+            *mesh = simplify(mesh, opts.max_triangles);
+        }
+        if points.is_empty() {
+            continue;
+        }
+        match convex_hull(&points).and_then(|h| {
+            let p = mass_properties(&h, opts.density)?;
+            Ok((h, p))
+        }) {
+            Ok(c) => link.collision = Some(c),
+            Err(e) => notes.push(format!(
+                "{}: no collision hull or inertial ({e}); its visual mesh stands in for collision",
+                link.name
+            )),
+        }
+    }
+}
+
+/// The file stem of a link's collision hull.
+fn collision_file(link: &str) -> String {
+    format!("{link}_collision")
+}
+
+/// Refuses a triangle budget or density no simulator can use.
+fn check_simulator_options(opts: &UrdfOptions) -> Result<()> {
+    if opts.max_triangles < 4 {
+        return Err(ExportError::Options(format!(
+            "max_triangles {} leaves no mesh (at least 4)",
+            opts.max_triangles
+        )));
+    }
+    if !(opts.density.is_finite() && opts.density > 0.0) {
+        return Err(ExportError::Options(format!(
+            "density {} is not a positive number",
+            opts.density
+        )));
+    }
+    Ok(())
 }
 
 /// Where the mesh with file stem `file` goes, relative to the URDF.
@@ -430,6 +512,7 @@ fn plan_links(
     let mut links = vec![Link {
         name: "base_link".into(),
         geometry: base_geometry,
+        collision: None,
     }];
     for c in checked {
         let link = format!("part_{}", c.screw + 1);
@@ -447,6 +530,7 @@ fn plan_links(
         links.push(Link {
             name: link,
             geometry,
+            collision: None,
         });
     }
     links
@@ -520,8 +604,10 @@ fn urdf_xml(
     let _ = writeln!(
         x,
         "     Joint limits are the range of the recovered joint values; effort {} and \
-         velocity {} are placeholders (not observable in images). No inertials. -->",
-        opts.effort, opts.velocity
+         velocity {} are placeholders (not observable in images). Visual meshes have at \
+         most {} triangles; collision shapes are convex hulls, and inertials those of the \
+         solid hulls at an assumed density of {} per cubic unit. -->",
+        opts.effort, opts.velocity, opts.max_triangles, opts.density
     );
     let _ = writeln!(x, "<robot name=\"{}\">", xml_attr(name));
     for link in links {
@@ -530,15 +616,35 @@ fn urdf_xml(
             continue;
         }
         let _ = writeln!(x, "  <link name=\"{}\">", link.name);
+        if let Some((_, p)) = &link.collision {
+            let i = p.inertia;
+            let _ = writeln!(x, "    <inertial>");
+            let _ = writeln!(x, "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>", v3(p.centre));
+            let _ = writeln!(x, "      <mass value=\"{}\"/>", p.mass);
+            let _ = writeln!(
+                x,
+                "      <inertia ixx=\"{}\" ixy=\"{}\" ixz=\"{}\" iyy=\"{}\" iyz=\"{}\" izz=\"{}\"/>",
+                i.x_axis.x, i.y_axis.x, i.z_axis.x, i.y_axis.y, i.z_axis.y, i.z_axis.z
+            );
+            let _ = writeln!(x, "    </inertial>");
+        }
+        let shape = |x: &mut String, tag: &str, file: &str| {
+            let _ = writeln!(x, "    <{tag}>");
+            let _ = writeln!(x, "      <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>");
+            let _ = writeln!(x, "      <geometry>");
+            let _ = writeln!(x, "        <mesh filename=\"{}\"/>", mesh_path(file));
+            let _ = writeln!(x, "      </geometry>");
+            let _ = writeln!(x, "    </{tag}>");
+        };
         for (file, _) in &link.geometry {
-            let rel = mesh_path(file);
-            for tag in ["visual", "collision"] {
-                let _ = writeln!(x, "    <{tag}>");
-                let _ = writeln!(x, "      <origin xyz=\"0 0 0\" rpy=\"0 0 0\"/>");
-                let _ = writeln!(x, "      <geometry>");
-                let _ = writeln!(x, "        <mesh filename=\"{rel}\"/>");
-                let _ = writeln!(x, "      </geometry>");
-                let _ = writeln!(x, "    </{tag}>");
+            shape(&mut x, "visual", file);
+        }
+        match &link.collision {
+            Some(_) => shape(&mut x, "collision", &collision_file(&link.name)),
+            None => {
+                for (file, _) in &link.geometry {
+                    shape(&mut x, "collision", file);
+                }
             }
         }
         let _ = writeln!(x, "  </link>");
@@ -617,6 +723,27 @@ mod tests {
                 DVec3::new(v[0], v[1], v[2])
             })
             .collect()
+    }
+
+    /// An OBJ file of `v` and `f` lines as a mesh.
+    fn read_obj_mesh(path: &Path) -> Mesh {
+        let text = std::fs::read_to_string(path).unwrap();
+        let triangles = text
+            .lines()
+            .filter_map(|l| l.strip_prefix("f "))
+            .map(|l| {
+                let i: Vec<u32> = l
+                    .split_whitespace()
+                    .map(|w| w.split('/').next().unwrap().parse::<u32>().unwrap() - 1)
+                    .collect();
+                [i[0], i[1], i[2]]
+            })
+            .collect();
+        let vertices = read_obj(path)
+            .iter()
+            .map(|v| v.as_vec3().to_array())
+            .collect();
+        Mesh::new(vertices, triangles).unwrap()
     }
 
     /// URDF `rpy` (fixed axes x, y, z: `R = Rz(yaw) Ry(pitch) Rx(roll)`).
@@ -818,7 +945,155 @@ mod tests {
         )
         .unwrap();
         assert!(r.notes.is_empty(), "{:?}", r.notes);
-        assert_eq!(r.meshes.len(), 3);
+        // A visual mesh and a collision hull per link.
+        assert_eq!(r.meshes.len(), 6);
+        // For a simulator: visual meshes within the budget, convex
+        // collision hulls, and the hulls' inertials at the density.
+        let most = meshes.iter().map(|m| m.mesh.triangles.len()).max().unwrap();
+        let budget = most / 3;
+        let opts = UrdfOptions {
+            max_triangles: budget,
+            density: 800.0,
+            ..UrdfOptions::default()
+        };
+        let small = tempfile::tempdir().unwrap();
+        let r = write_urdf(small.path(), &model, &joints, &meshes, &opts).unwrap();
+        let robot = urdf_rs::read_file(&r.urdf).unwrap();
+        for link in &robot.links {
+            let file = |g: &urdf_rs::Geometry| match g {
+                urdf_rs::Geometry::Mesh { filename, .. } => small.path().join(filename),
+                _ => panic!("{}: not a mesh", link.name),
+            };
+            let visual = read_obj_mesh(&file(&link.visual[0].geometry));
+            assert!(visual.triangles.len() <= budget, "{}", link.name);
+            let hull = read_obj_mesh(&file(&link.collision[0].geometry));
+            let c = hull
+                .vertices
+                .iter()
+                .map(|v| DVec3::from_array(v.map(f64::from)))
+                .sum::<DVec3>()
+                / hull.vertices.len() as f64;
+            for t in 0..hull.triangles.len() {
+                let [a, b, cc] = hull.triangle(t).unwrap();
+                let n = (b - a).cross(cc - a);
+                assert!(n.dot(c - a) <= 1e-9, "{}: a face faces inwards", link.name);
+            }
+            let p = mass_properties(&hull, 800.0).unwrap();
+            let i = &link.inertial;
+            assert!((i.mass.value - p.mass).abs() < 1e-9 * p.mass.max(1.0));
+            assert!(i.mass.value > 0.0 && i.inertia.ixx > 0.0 && i.inertia.izz > 0.0);
+            let com = DVec3::from_array(i.origin.xyz.0);
+            assert!((com - p.centre).length() < 1e-9, "{}", link.name);
+        }
+        let bad = |o: UrdfOptions| {
+            write_urdf(small.path(), &model, &joints, &meshes, &o)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(
+            bad(UrdfOptions {
+                max_triangles: 2,
+                ..UrdfOptions::default()
+            })
+            .contains("max_triangles")
+        );
+        assert!(
+            bad(UrdfOptions {
+                density: f64::NAN,
+                ..UrdfOptions::default()
+            })
+            .contains("density")
+        );
+    }
+
+    /// Whether `python3` with `mujoco` runs; `false` after saying the
+    /// test is skipped, a failure where CI requires it.
+    fn mujoco(test: &str) -> bool {
+        let ok = std::process::Command::new("python3")
+            .args(["-c", "import mujoco"])
+            .output()
+            .is_ok_and(|o| o.status.success());
+        if !ok {
+            assert!(
+                std::env::var_os("SCREWSPLAT_REQUIRE_PYTHON").is_none(),
+                "{test}: python3 with mujoco is required (SCREWSPLAT_REQUIRE_PYTHON is set): pip install mujoco"
+            );
+            eprintln!("{test}: SKIPPED: python3 with mujoco is not available (pip install mujoco)");
+        }
+        ok
+    }
+
+    #[test]
+    fn mujoco_loads_the_urdf_and_moves_each_part_where_the_screw_does() {
+        if !mujoco("mujoco_loads_the_urdf_and_moves_each_part_where_the_screw_does") {
+            return;
+        }
+        let model = test_model();
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
+        let meshes = meshes();
+        let dir = tempfile::tempdir().unwrap();
+        let r = write_urdf(
+            dir.path(),
+            &model,
+            &joints,
+            &meshes,
+            &UrdfOptions::default(),
+        )
+        .unwrap();
+        let mut checks = Vec::new();
+        for j in &joints {
+            let screw = model.screws.screw(j.screw);
+            let local = dir.path().join(mesh_path(&format!("part_{}", j.screw + 1)));
+            for t in [j.limits[0], j.limits[1], 0.5 * (j.limits[0] + j.limits[1])] {
+                // Where the model's own screw puts the part's mesh.
+                let expected: Vec<[f64; 3]> = meshes[j.screw + 1]
+                    .mesh
+                    .vertices
+                    .iter()
+                    .map(|v| {
+                        screw
+                            .exp(t)
+                            .transform_point(DVec3::from_array(v.map(f64::from)))
+                            .to_array()
+                    })
+                    .collect();
+                checks.push(serde_json::json!({
+                    "joint": format!("joint_{}", j.screw), "value": t,
+                    "link": format!("part_{}", j.screw + 1),
+                    "local_obj": local, "expected": expected,
+                }));
+            }
+        }
+        let spec = dir.path().join("spec.json");
+        let out = dir.path().join("out.json");
+        std::fs::write(
+            &spec,
+            serde_json::to_vec(&serde_json::json!({"urdf": r.urdf, "checks": checks})).unwrap(),
+        )
+        .unwrap();
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mujoco/check_urdf.py");
+        let o = std::process::Command::new("python3")
+            .arg(script)
+            .arg(&spec)
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let got: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+        assert_eq!(got["bodies"], 3, "{got}");
+        assert_eq!(got["joints"], 2, "{got}");
+        for c in got["checks"].as_array().unwrap() {
+            // Within f32 rounding of the OBJ files, well inside a millimetre.
+            assert!(c["max_error"].as_f64().unwrap() < 1e-5, "{c}");
+            assert!(
+                (c["qpos"].as_f64().unwrap() - c["value"].as_f64().unwrap()).abs() < 1e-9,
+                "{c}"
+            );
+        }
+        eprintln!(
+            "MuJoCo loaded the URDF in {:.4} s",
+            got["load_seconds"].as_f64().unwrap()
+        );
     }
 
     #[test]

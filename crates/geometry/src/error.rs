@@ -62,6 +62,10 @@ pub enum GeometryError {
     /// A numeric parameter is out of its range.
     #[error("invalid parameter: {0}")]
     Parameter(String),
+    /// A shape has no volume where one is needed (a flat hull, an open
+    /// mesh).
+    #[error("{0}")]
+    Degenerate(String),
     /// Reading or writing a file failed.
     #[error("{}: {action}: {source}", path.display())]
     Io {

@@ -28,6 +28,7 @@ pub mod mesh;
 pub mod point;
 pub mod register;
 pub mod sample;
+pub mod simplify;
 pub mod tsdf;
 
 pub use chamfer::{Chamfer, chamfer, chamfer_l2, nearest_squared};
@@ -37,4 +38,5 @@ pub use mesh::Mesh;
 pub use point::{Point3, bounds_of};
 pub use register::{Registration, register};
 pub use sample::sample_surface;
+pub use simplify::{MassProperties, convex_hull, mass_properties, simplify};
 pub use tsdf::{DepthView, MAX_VOXELS, Tsdf, TsdfGrid};
