@@ -28,7 +28,9 @@
 //!   hull at [`UrdfOptions::density`] (masses cannot be seen in images: the
 //!   density is a stated assumption). Part meshes of screws without a
 //!   recovered joint stay fixed to the base as extra geometry of
-//!   `base_link` (with a note).
+//!   `base_link` (with a note). Each visual has a material of its part's
+//!   mean colour (the Gaussians' view-independent colour, weighted by
+//!   opacity and footprint).
 //! - An XML comment states the units and size of the object: lengths are
 //!   the fit's scene units (those of the dataset's cameras; metres for
 //!   datasets made by `synth`), with the bounding box of the meshes.
@@ -332,6 +334,14 @@ pub fn write_urdf(
     let mut notes = Vec::new();
     let mut checked = checked;
     let mut links = plan_links(&by_part, &checked, &mut notes);
+    let colours = part_colours(model);
+    for link in &mut links {
+        let part = match link.name.strip_prefix("part_") {
+            Some(p) => p.parse().unwrap_or(0),
+            None => 0,
+        };
+        link.colour = colours.get(part).copied().flatten();
+    }
     let mut size = size_note(model, &by_part);
     check_simulator_options(opts)?;
     if let Some(c) = &opts.capture {
@@ -420,6 +430,35 @@ struct Link {
     geometry: Vec<(String, Mesh)>,
     /// The convex hull of the geometry, and its mass properties.
     collision: Option<(Mesh, MassProperties)>,
+    /// The part's colour, as the visual's material.
+    colour: Option<[f64; 3]>,
+}
+
+/// The mean colour of each part's Gaussians (their view-independent
+/// colour, weighted by opacity and footprint), `None` for a part without
+/// Gaussians.
+fn part_colours(model: &Model) -> Vec<Option<[f64; 3]>> {
+    let g = &model.gaussians;
+    let mut sums = vec![([0.0f64; 3], 0.0f64); g.n_parts];
+    for i in 0..g.len() {
+        let p = model.dominant_part(i);
+        let opacity = 1.0 / (1.0 + (-g.opacity_logits[i] as f64).exp());
+        let [a, b, c] = g.log_scales[i].map(f64::from);
+        // The footprint of its two largest axes.
+        let footprint = (a + b + c - a.min(b).min(c)).exp();
+        let w = opacity * footprint;
+        if !w.is_finite() {
+            continue;
+        }
+        let dc = &g.sh[i * g.sh_coeffs * 3..i * g.sh_coeffs * 3 + 3];
+        for (s, d) in sums[p].0.iter_mut().zip(dc) {
+            *s += w * (screwsplat_render::SH_C0 as f64 * *d as f64 + 0.5).clamp(0.0, 1.0);
+        }
+        sums[p].1 += w;
+    }
+    sums.into_iter()
+        .map(|(s, w)| (w > 0.0).then(|| s.map(|v| v / w)))
+        .collect()
 }
 
 /// Each link's visual meshes simplified and its collision hull and
@@ -513,6 +552,7 @@ fn plan_links(
         name: "base_link".into(),
         geometry: base_geometry,
         collision: None,
+        colour: None,
     }];
     for c in checked {
         let link = format!("part_{}", c.screw + 1);
@@ -531,6 +571,7 @@ fn plan_links(
             name: link,
             geometry,
             collision: None,
+            colour: None,
         });
     }
     links
@@ -634,6 +675,11 @@ fn urdf_xml(
             let _ = writeln!(x, "      <geometry>");
             let _ = writeln!(x, "        <mesh filename=\"{}\"/>", mesh_path(file));
             let _ = writeln!(x, "      </geometry>");
+            if let (Some([r, g, b]), "visual") = (link.colour, tag) {
+                let _ = writeln!(x, "      <material name=\"{}_colour\">", link.name);
+                let _ = writeln!(x, "        <color rgba=\"{r:.4} {g:.4} {b:.4} 1\"/>");
+                let _ = writeln!(x, "      </material>");
+            }
             let _ = writeln!(x, "    </{tag}>");
         };
         for (file, _) in &link.geometry {
@@ -769,9 +815,33 @@ mod tests {
         assert_eq!(robot.name, "object");
         assert_eq!(robot.links.len(), 3);
         assert_eq!(robot.joints.len(), 2);
+        let colours = part_colours(&model);
         for link in &robot.links {
             assert_eq!(link.visual.len(), 1, "{}", link.name);
             assert_eq!(link.collision.len(), 1, "{}", link.name);
+            // Coloured as its part's Gaussians are, on average.
+            let part: usize = link
+                .name
+                .strip_prefix("part_")
+                .map_or(0, |p| p.parse().unwrap());
+            let rgba = link.visual[0]
+                .material
+                .as_ref()
+                .unwrap()
+                .color
+                .as_ref()
+                .unwrap()
+                .rgba
+                .0;
+            let want = colours[part].unwrap();
+            for c in 0..3 {
+                assert!(
+                    (rgba[c] - want[c]).abs() < 1e-4 && (0.0..=1.0).contains(&rgba[c]),
+                    "{}: {rgba:?}",
+                    link.name
+                );
+            }
+            assert_eq!(rgba[3], 1.0);
             let urdf_rs::Geometry::Mesh { filename, .. } = &link.visual[0].geometry else {
                 panic!("{}: not a mesh", link.name);
             };
