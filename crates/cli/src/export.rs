@@ -123,18 +123,23 @@ pub fn export(a: &ExportArgs) -> Result<()> {
             },
         )?;
         for m in &meshes {
+            let mut mesh = m.mesh.clone();
+            if let Some(c) = &facts.capture {
+                for v in &mut mesh.vertices {
+                    let p = screwsplat_math::glam::DVec3::from_array(v.map(f64::from));
+                    *v = c.point_from(p).as_vec3().to_array();
+                }
+            }
             let stem = match m.selection {
                 Selection::Whole => "whole".to_string(),
                 Selection::Part(0) => "base".to_string(),
                 Selection::Part(p) => format!("part{p}"),
             };
             let ply = dir.join(format!("{stem}.ply"));
-            m.mesh
-                .write_ply(&ply)
+            mesh.write_ply(&ply)
                 .with_context(|| format!("cannot write {}", ply.display()))?;
             let obj = dir.join(format!("{stem}.obj"));
-            m.mesh
-                .write_obj(&obj)
+            mesh.write_obj(&obj)
                 .with_context(|| format!("cannot write {}", obj.display()))?;
             println!(
                 "wrote {} and {} ({} triangles)",
@@ -152,7 +157,7 @@ pub fn export(a: &ExportArgs) -> Result<()> {
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "gaussians".into());
-            for f in write_part_plys(&dir, &stem, &model, &values)? {
+            for f in write_part_plys(&dir, &stem, &model, &values, facts.capture.as_ref())? {
                 println!(
                     "wrote {} (part {}, {} Gaussians)",
                     f.path.display(),
@@ -161,7 +166,13 @@ pub fn export(a: &ExportArgs) -> Result<()> {
                 );
             }
         } else {
-            let n = write_model_ply(ply, &model, &values, Selection::Whole)?;
+            let n = write_model_ply(
+                ply,
+                &model,
+                &values,
+                Selection::Whole,
+                facts.capture.as_ref(),
+            )?;
             println!("wrote {} ({n} Gaussians)", ply.display());
         }
     }

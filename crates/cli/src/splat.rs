@@ -277,7 +277,7 @@ pub fn splat(a: &SplatArgs, quiet: bool, given: Vec<String>) -> Result<()> {
     };
     write_report(&paths, &mut rep, &measured)?;
     let ply = a.run.out.join(PLY_FILE);
-    let n = screwsplat_export::write_model_ply(&ply, &model, &[], Selection::Whole)
+    let n = screwsplat_export::write_model_ply(&ply, &model, &[], Selection::Whole, None)
         .with_context(|| format!("cannot write {}", ply.display()))?;
     println!(
         "{}: {} training views, {} Gaussians, {:.3} s/step",

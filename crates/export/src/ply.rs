@@ -4,6 +4,7 @@
 //! ([`screwsplat_model::splats`]).
 
 use crate::error::{ExportError, Result};
+use screwsplat_math::CaptureFrame;
 use screwsplat_model::Model;
 use screwsplat_model::splats::{Splats, write_ply};
 use screwsplat_run::{Selection, posed_gaussians};
@@ -21,14 +22,19 @@ pub fn model_splats(model: &Model, values: &[f64], selection: Selection) -> Resu
 }
 
 /// Writes `selection` of `model` posed at `values` ([`model_splats`]) to
-/// `path`; returns the number of Gaussians written.
+/// `path`, in the capture's frame where `capture` is given
+/// ([`Splats::into_capture`]); returns the number of Gaussians written.
 pub fn write_model_ply(
     path: &Path,
     model: &Model,
     values: &[f64],
     selection: Selection,
+    capture: Option<&CaptureFrame>,
 ) -> Result<usize> {
-    let s = model_splats(model, values, selection)?;
+    let mut s = model_splats(model, values, selection)?;
+    if let Some(c) = capture {
+        s = s.into_capture(c);
+    }
     write_ply(path, &s)?;
     Ok(s.len())
 }
@@ -55,6 +61,7 @@ pub fn write_part_plys(
     stem: &str,
     model: &Model,
     values: &[f64],
+    capture: Option<&CaptureFrame>,
 ) -> Result<Vec<PartFile>> {
     if stem.is_empty() || stem.contains(['/', '\\']) {
         return Err(ExportError::Options(format!(
@@ -63,7 +70,13 @@ pub fn write_part_plys(
     }
     // Check everything before the first file appears.
     let all: Vec<Splats> = (0..model.gaussians.n_parts)
-        .map(|p| model_splats(model, values, Selection::Part(p)))
+        .map(|p| {
+            let s = model_splats(model, values, Selection::Part(p))?;
+            Ok(match capture {
+                Some(c) => s.into_capture(c),
+                None => s,
+            })
+        })
         .collect::<Result<_>>()?;
     crate::error::create_dir(dir)?;
     let mut out = Vec::with_capacity(all.len());
@@ -94,7 +107,7 @@ mod tests {
         let model = test_model();
         let zero = vec![0.0; model.screws.len()];
         let dir = tempfile::tempdir().unwrap();
-        let files = write_part_plys(dir.path(), "m", &model, &zero).unwrap();
+        let files = write_part_plys(dir.path(), "m", &model, &zero, None).unwrap();
         assert_eq!(files.len(), model.gaussians.n_parts);
         assert_eq!(
             files.iter().map(|f| f.gaussians).sum::<usize>(),

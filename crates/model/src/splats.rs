@@ -40,6 +40,7 @@
 
 use crate::error::ModelError;
 use crate::{PartGaussians, nearest_neighbour_log_scales};
+use screwsplat_math::CaptureFrame;
 use screwsplat_ply::{Element, Encoding, Header, Property, Reader, Scalar, Writer};
 use screwsplat_render::{Gaussians, sh_coeffs_for_degree};
 use std::collections::HashMap;
@@ -199,6 +200,42 @@ impl Splats {
             }
         }
         Ok(out)
+    }
+
+    /// The same Gaussians in a capture's frame and units, undoing a
+    /// reader's normalisation ([`CaptureFrame`]): centres mapped back,
+    /// rotations and SH turned with the frame, scales divided by its scale.
+    /// A camera of the capture sees them as the matching scene camera saw
+    /// these.
+    pub fn into_capture(&self, c: &CaptureFrame) -> Splats {
+        let back = c.rotation.transpose();
+        let q_back = glam::DQuat::from_mat3(&back);
+        let ln_scale = c.scale.ln() as f32;
+        let mut out = self.clone();
+        for m in &mut out.means {
+            *m = c
+                .point_from(glam::DVec3::from_array(m.map(f64::from)))
+                .as_vec3()
+                .to_array();
+        }
+        for q in &mut out.quats {
+            let [w, x, y, z] = q.map(f64::from);
+            let r = q_back * glam::DQuat::from_xyzw(x, y, z, w);
+            *q = [r.w as f32, r.x as f32, r.y as f32, r.z as f32];
+        }
+        for s in &mut out.log_scales {
+            *s = s.map(|v| v - ln_scale);
+        }
+        if self.sh_coeffs > 1 {
+            // The frame that takes scene directions to capture ones, row-major.
+            let f = c.rotation.to_cols_array().map(|v| v as f32);
+            let rot = screwsplat_render::ShRotation::for_frame(&f);
+            let n = self.sh_coeffs * 3;
+            for sh in out.sh.chunks_exact_mut(n) {
+                rot.apply(sh, self.sh_coeffs);
+            }
+        }
+        out
     }
 
     /// The same Gaussians for the rasterizer, with every stored SH
@@ -637,6 +674,72 @@ fn decode(bytes: &[u8]) -> std::result::Result<Splats, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn splats_in_the_capture_frame_render_as_the_capture_camera_sees_them() {
+        use screwsplat_math::{Camera, Intrinsics};
+        use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+        let n = 40;
+        let mut s = Splats {
+            sh_coeffs: 9,
+            ..Default::default()
+        };
+        for i in 0..n {
+            let a = i as f32 * 0.37;
+            s.means
+                .push([0.2 * a.cos(), 0.2 * a.sin(), 0.1 * (a * 1.3).sin()]);
+            s.quats.push([1.0, 0.1 * a.sin(), 0.2, -0.1 * a.cos()]);
+            s.log_scales.push([-3.5, -3.0 + 0.1 * a.sin(), -3.8]);
+            s.opacity_logits.push(1.0);
+            for k in 0..27 {
+                s.sh.push(0.3 * ((i * 27 + k) as f32 * 0.71).sin());
+            }
+        }
+        let c = CaptureFrame {
+            scale: 0.4,
+            rotation: glam::DMat3::from_rotation_x(1.1) * glam::DMat3::from_rotation_y(-0.5),
+            centre: glam::DVec3::new(1.0, -2.0, 0.3),
+        };
+        let k = Intrinsics {
+            fx: 60.0,
+            fy: 60.0,
+            cx: 24.0,
+            cy: 18.0,
+            width: 48,
+            height: 36,
+        };
+        let scene_cam = Camera::look_at(
+            k,
+            glam::DVec3::new(0.7, 0.5, 0.4),
+            glam::DVec3::ZERO,
+            glam::DVec3::Z,
+        );
+        // The capture camera that the reader would have turned into it.
+        let w2c = scene_cam.world_to_camera;
+        let r = w2c.rotation * c.rotation;
+        let capture_cam = Camera::new(
+            k,
+            screwsplat_math::Rigid::new(r, w2c.translation / c.scale - r * c.centre),
+        );
+        let cfg = RasterConfig::default();
+        let a = CpuBackend
+            .forward(&s.to_gaussians(), &scene_cam, &cfg)
+            .unwrap()
+            .images
+            .rgb;
+        let b = CpuBackend
+            .forward(&s.into_capture(&c).to_gaussians(), &capture_cam, &cfg)
+            .unwrap()
+            .images
+            .rgb;
+        let diff = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max);
+        assert!(a.iter().any(|v| *v < 0.99), "the splats are in view");
+        assert!(diff < 2e-3, "largest difference {diff}");
+    }
 
     #[test]
     fn points_seed_gaussians_as_a_point_cloud_file_does() {
