@@ -432,26 +432,12 @@ fn splat_fits_one_configuration_holds_out_views_and_writes_a_ply() {
     assert!(!ok && err.contains("leaves no training view"), "{err}");
 }
 
-/// Whether `python3` with pycolmap runs; `false` after saying the test is
-/// skipped, a failure where CI requires it (`SCREWSPLAT_REQUIRE_PYTHON`).
-fn pycolmap(test: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import pycolmap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("SCREWSPLAT_REQUIRE_PYTHON").is_none(),
-            "{test}: python3 with pycolmap is required (SCREWSPLAT_REQUIRE_PYTHON is set): pip install pycolmap"
-        );
-        eprintln!("{test}: SKIPPED: python3 with pycolmap is not available (pip install pycolmap)");
-    }
-    ok
-}
+#[path = "../../data/tests/colmap/pycolmap.rs"]
+mod pycolmap;
 
 #[test]
 fn a_colmap_capture_is_described_and_fitted_from_its_points() {
-    if !pycolmap("a_colmap_capture_is_described_and_fitted_from_its_points") {
+    if !pycolmap::available("a_colmap_capture_is_described_and_fitted_from_its_points") {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -522,18 +508,7 @@ fn a_colmap_capture_is_described_and_fitted_from_its_points() {
         points.join(",")
     );
     let written = dir.path().join("written");
-    std::fs::create_dir_all(&written).unwrap();
-    std::fs::write(written.join("spec.json"), spec).unwrap();
-    let o = Command::new("python3")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../data/tests/colmap/write_model.py"
-        ))
-        .arg(written.join("spec.json"))
-        .arg(&written)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    pycolmap::write_model(&spec, &written);
     std::fs::rename(written.join("text"), root.join("sparse")).unwrap();
 
     let (ok, out, err) = screwsplat(&["info", root.to_str().unwrap()]);

@@ -14,28 +14,12 @@ use screwsplat_data::{DataError, Format, read_colmap, read_dataset};
 use screwsplat_math::{Camera, Intrinsics, Rigid};
 use serde_json::json;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+#[path = "colmap/pycolmap.rs"]
+mod pycolmap;
 
 const W: u32 = 40;
 const H: u32 = 30;
-
-/// Whether pycolmap can run; `false` after saying why the test is
-/// skipped, a failure where CI requires Python.
-fn pycolmap(test: &str) -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import pycolmap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("SCREWSPLAT_REQUIRE_PYTHON").is_none(),
-            "{test}: python3 with pycolmap is required (SCREWSPLAT_REQUIRE_PYTHON is set) but \
-             `python3 -c 'import pycolmap'` fails: pip install pycolmap"
-        );
-        eprintln!("{test}: SKIPPED: python3 with pycolmap is not available (pip install pycolmap)");
-    }
-    ok
-}
 
 /// A capture: cameras 4 units from (1, 2, 3) on a ring, the capture's up
 /// being -y, as COLMAP frames often are.
@@ -78,25 +62,6 @@ fn pattern(seed: u32) -> RgbaImage {
     })
 }
 
-/// Writes `spec` with pycolmap into `out/text` and `out/binary`.
-fn write_with_pycolmap(spec: &serde_json::Value, out: &Path) {
-    std::fs::create_dir_all(out).unwrap();
-    let spec_path = out.join("spec.json");
-    std::fs::write(&spec_path, serde_json::to_vec(spec).unwrap()).unwrap();
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/colmap/write_model.py");
-    let o = Command::new("python3")
-        .arg(script)
-        .arg(&spec_path)
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "write_model.py failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
 /// A dataset root with `sparse/0` from `model` (pycolmap's text or binary
 /// output) and the images of two configurations, `closed` and `open`, three
 /// views each; camera 2 is SIMPLE_RADIAL with no distortion.
@@ -128,7 +93,7 @@ fn capture(tmp: &Path, kind: &str) -> (PathBuf, Vec<Rigid>) {
         "points": [{"xyz": [1.0, 2.5, 3.0], "rgb": [255, 0, 51]}],
     });
     let written = tmp.join("written");
-    write_with_pycolmap(&spec, &written);
+    pycolmap::write_model(&spec.to_string(), &written);
     let root = tmp.join(format!("root-{kind}"));
     std::fs::create_dir_all(root.join("sparse")).unwrap();
     copy_dir(&written.join(kind), &root.join("sparse/0"));
@@ -154,7 +119,7 @@ fn copy_dir(from: &Path, to: &Path) {
 
 #[test]
 fn pycolmap_models_read_back_with_the_same_cameras_in_text_and_binary() {
-    if !pycolmap("pycolmap_models_read_back_with_the_same_cameras_in_text_and_binary") {
+    if !pycolmap::available("pycolmap_models_read_back_with_the_same_cameras_in_text_and_binary") {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -232,7 +197,8 @@ fn pycolmap_models_read_back_with_the_same_cameras_in_text_and_binary() {
 
 #[test]
 fn configurations_json_assigns_images_and_masks_take_out_the_background() {
-    if !pycolmap("configurations_json_assigns_images_and_masks_take_out_the_background") {
+    if !pycolmap::available("configurations_json_assigns_images_and_masks_take_out_the_background")
+    {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -295,7 +261,7 @@ fn configurations_json_assigns_images_and_masks_take_out_the_background() {
 
 #[test]
 fn distorted_images_are_undistorted_to_the_pinhole_camera() {
-    if !pycolmap("distorted_images_are_undistorted_to_the_pinhole_camera") {
+    if !pycolmap::available("distorted_images_are_undistorted_to_the_pinhole_camera") {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -311,7 +277,7 @@ fn distorted_images_are_undistorted_to_the_pinhole_camera() {
         "points": [],
     });
     let written = tmp.path().join("w");
-    write_with_pycolmap(&spec, &written);
+    pycolmap::write_model(&spec.to_string(), &written);
     let root = tmp.path().join("root");
     copy_dir(&written.join("text"), &root.join("sparse"));
     // A smooth picture of the undistorted plane (intensity linear in the
@@ -377,7 +343,7 @@ fn distorted_images_are_undistorted_to_the_pinhole_camera() {
 
 #[test]
 fn bad_models_are_refused_naming_what_is_wrong() {
-    if !pycolmap("bad_models_are_refused_naming_what_is_wrong") {
+    if !pycolmap::available("bad_models_are_refused_naming_what_is_wrong") {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -14,20 +14,13 @@ use screwsplat_math::{JointKind, Rigid};
 use screwsplat_synth::{ObjectSource, SynthOptions, load_object, synthesize};
 use screwsplat_train::{FitOptions, TrainConfig, fit};
 use serde_json::json;
-use std::process::Command;
+
+#[path = "../../data/tests/colmap/pycolmap.rs"]
+mod pycolmap;
 
 #[test]
 fn a_drawer_captured_in_another_frame_comes_back_in_that_frame() {
-    let have = Command::new("python3")
-        .args(["-c", "import pycolmap"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !have {
-        assert!(
-            std::env::var_os("SCREWSPLAT_REQUIRE_PYTHON").is_none(),
-            "python3 with pycolmap is required (SCREWSPLAT_REQUIRE_PYTHON is set): pip install pycolmap"
-        );
-        eprintln!("SKIPPED: python3 with pycolmap is not available (pip install pycolmap)");
+    if !pycolmap::available("a_drawer_captured_in_another_frame_comes_back_in_that_frame") {
         return;
     }
     let opts = SynthOptions {
@@ -74,23 +67,7 @@ fn a_drawer_captured_in_another_frame_comes_back_in_that_frame() {
         "points": [],
     });
     let written = tmp.path().join("written");
-    std::fs::create_dir_all(&written).unwrap();
-    std::fs::write(
-        written.join("spec.json"),
-        serde_json::to_vec(&spec).unwrap(),
-    )
-    .unwrap();
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../data/tests/colmap/write_model.py"
-    );
-    let o = Command::new("python3")
-        .arg(script)
-        .arg(written.join("spec.json"))
-        .arg(&written)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    pycolmap::write_model(&spec.to_string(), &written);
     std::fs::rename(written.join("binary"), root.join("sparse")).unwrap();
 
     let read = read_colmap(&root).unwrap();
