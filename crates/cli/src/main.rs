@@ -25,6 +25,7 @@ mod plan;
 mod render;
 mod run_files;
 mod splat;
+mod view;
 
 /// Recover articulated objects (parts, joint types, axes and angles, Gaussian
 /// splats) from RGB images of an object in a few joint configurations.
@@ -84,12 +85,20 @@ enum Command {
     Export(export::ExportArgs),
     /// Draw the summary sheet of a run (RUN/summary.png).
     Summary(export::SummaryArgs),
+    /// Serve a run to the browser: a slider per joint, orbit and zoom,
+    /// parts colouring and the joint table.
+    View(view::ViewArgs),
 }
 
 #[derive(clap::Args)]
 struct FitArgs {
     /// Dataset folder (any layout `info` reads) with at least two configurations.
     dataset: PathBuf,
+    /// Divide the images' width and height by this factor on reading
+    /// (block averages; intrinsics scale with them): photographs are far
+    /// larger than a fit needs.
+    #[arg(long, default_value_t = 1, value_parser = crate::args::count(1, screwsplat_data::MAX_DOWNSCALE as usize))]
+    downscale: usize,
     #[command(flatten)]
     run: RunFolderArgs,
     #[command(flatten)]
@@ -245,7 +254,9 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
             Ok(())
         }
         Command::Fit(a) => {
-            let ds = read_dataset(&a.dataset)?;
+            let ds = read_dataset(&a.dataset)?
+                .downscaled(a.downscale as u32)
+                .map_err(anyhow::Error::msg)?;
             warn_about(&ds);
             let screws = match a.train.spawn {
                 Some(_) => 1,
@@ -312,6 +323,7 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
         Command::Goal(a) => goal::goal(&a),
         Command::Export(a) => export::export(&a),
         Command::Summary(a) => export::summary(&a),
+        Command::View(a) => view::view(&a),
         Command::Objects => {
             for n in builtin::BUILTIN_NAMES {
                 println!("{n:12} {}", builtin::describe(n).unwrap_or(""));

@@ -437,3 +437,41 @@ fn a_fit_can_start_from_an_exported_ply() {
     ]);
     assert!(!ok && err.contains("cannot start from"), "{err}");
 }
+
+#[test]
+fn view_serves_the_run_on_the_loopback_address_and_refuses_a_missing_one() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    write_run(&run);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_screwsplat"))
+        .args(["view", run.to_str().unwrap(), "--port", "0"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://127.0.0.1:"))
+        .unwrap_or_else(|| panic!("no URL in {line:?}"));
+    let addr = url.trim_start_matches("http://").trim_end_matches('/');
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.write_all(b"GET /api/run HTTP/1.1\r\nHost: x\r\n\r\n")
+        .unwrap();
+    let mut body = String::new();
+    s.read_to_string(&mut body).unwrap();
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(body.starts_with("HTTP/1.1 200 OK"), "{body}");
+    assert!(body.contains("\"revolute\""), "{body}");
+
+    let (ok, _, err) = screwsplat(&["view", dir.path().join("none").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("cannot view") && err.contains("none"), "{err}");
+    let (ok, _, err) = screwsplat(&["view", run.to_str().unwrap(), "--host", "localhost"]);
+    assert!(!ok && err.contains("--host"), "{err}");
+}

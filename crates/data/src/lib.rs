@@ -10,6 +10,7 @@
 
 pub mod colmap;
 pub mod dataset;
+mod downscale;
 pub mod error;
 mod images;
 pub mod nerfstudio;
@@ -23,6 +24,7 @@ pub mod variant;
 
 pub use colmap::read_colmap;
 pub use dataset::*;
+pub use downscale::MAX_DOWNSCALE;
 pub use error::DataError;
 pub use nerfstudio::{read_transforms, write_transforms};
 pub use official::{read_official, read_official_single};

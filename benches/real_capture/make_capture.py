@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Turn a render of render_capture.py into what a user brings from a real
+capture, and run structure from motion on it as a user would.
+
+    make_capture.py RENDER OUT
+
+RENDER is render_capture.py's output (the official layout). OUT gets
+
+* images/config_<k>/image_<v>.jpg: the photos, one folder per configuration
+  (JPEG, quality 95, no alpha: what a camera gives);
+* masks/config_<k>/image_<v>.jpg.png: object masks (what SAM would give),
+  from the render's planar depth (the room lies beyond MASK_DEPTH);
+* sparse/0: COLMAP's model of all photos at once (Debian's colmap, CPU SIFT,
+  one SIMPLE_RADIAL camera, exhaustive matching, the incremental mapper);
+  the static room and base anchor one frame for every configuration;
+* truth/: gt.json and the true camera centres, for score.py only; the fit
+  never reads them.
+
+Needs numpy, Pillow and the colmap binary.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+from PIL import Image
+
+MASK_DEPTH_MM = 2000
+
+
+def run(cmd, log):
+    t = time.time()
+    with open(log, "a") as f:
+        f.write("$ " + " ".join(cmd) + "\n")
+        f.flush()
+        subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, check=True)
+    return time.time() - t
+
+
+def main():
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    src, out = sys.argv[1], sys.argv[2]
+    if os.path.exists(out):
+        sys.exit(f"{out} exists; remove it first")
+    os.makedirs(os.path.join(out, "truth"))
+    shutil.copyfile(os.path.join(src, "gt.json"), os.path.join(out, "truth", "gt.json"))
+    centres = {}
+    configs = sorted(int(k) for k in os.listdir(os.path.join(src, "train")))
+    for k in configs:
+        d = os.path.join(src, "train", str(k))
+        cfg = f"config_{k}"
+        os.makedirs(os.path.join(out, "images", cfg))
+        os.makedirs(os.path.join(out, "masks", cfg))
+        for name in sorted(os.listdir(os.path.join(d, "images"))):
+            stem = name[:-4]
+            rgb = Image.open(os.path.join(d, "images", name)).convert("RGB")
+            photo = f"{cfg}/{stem}.jpg"
+            rgb.save(os.path.join(out, "images", photo), quality=95)
+            depth = np.asarray(Image.open(os.path.join(d, "depths", stem.replace("image", "depth") + ".png")))
+            mask = ((depth > 0) & (depth < MASK_DEPTH_MM)).astype(np.uint8) * 255
+            Image.fromarray(mask).save(os.path.join(out, "masks", photo + ".png"))
+            w2c = np.load(os.path.join(d, "extrinsics", stem + ".npy"))
+            centres[photo] = (-w2c[:3, :3].T @ w2c[:3, 3]).tolist()
+    with open(os.path.join(out, "truth", "camera_centres.json"), "w") as f:
+        json.dump(centres, f, indent=1)
+
+    log = os.path.join(out, "colmap.log")
+    db = os.path.join(out, "database.db")
+    images = os.path.join(out, "images")
+    times = {}
+    times["features"] = run(["colmap", "feature_extractor", "--database_path", db, "--image_path", images,
+                             "--ImageReader.single_camera", "1", "--ImageReader.camera_model", "SIMPLE_RADIAL",
+                             "--SiftExtraction.use_gpu", "0"], log)
+    times["matching"] = run(["colmap", "exhaustive_matcher", "--database_path", db,
+                             "--SiftMatching.use_gpu", "0"], log)
+    os.makedirs(os.path.join(out, "sparse"))
+    times["mapping"] = run(["colmap", "mapper", "--database_path", db, "--image_path", images,
+                            "--output_path", os.path.join(out, "sparse")], log)
+    models = sorted(os.listdir(os.path.join(out, "sparse")))
+    times["models"] = models
+    with open(os.path.join(out, "truth", "colmap_times.json"), "w") as f:
+        json.dump(times, f, indent=1)
+    print(json.dumps(times))
+
+
+if __name__ == "__main__":
+    main()
