@@ -4,8 +4,8 @@ use crate::run_files::{render_rgb, write_file};
 use anyhow::{Context, Result, bail};
 use screwsplat_manip::{Panda, TrajectoryOptions, affordance, trajectory};
 use screwsplat_math::glam::{DMat3, DVec3};
-use screwsplat_math::{JointKind, Rigid, paper_rig};
-use screwsplat_run::load_run;
+use screwsplat_math::{CaptureFrame, JointKind, Rigid, Screw, paper_rig};
+use screwsplat_run::{JointReport, load_run};
 use screwsplat_viz::Canvas;
 use std::path::PathBuf;
 
@@ -17,15 +17,24 @@ pub struct PlanArgs {
     /// Joint to move: its index in report.json.
     #[arg(long)]
     pub joint: usize,
-    /// Start value (radians or scene units, as report.json's angles).
+    /// Start value, in report.json's units: radians, or for a slide the
+    /// units of `capture_joints` for a capture's run (COLMAP) and of
+    /// `joints` otherwise.
     #[arg(long, allow_hyphen_values = true)]
     pub from: f64,
     /// Goal value (same units).
     #[arg(long, allow_hyphen_values = true)]
     pub to: f64,
-    /// Robot base in the object's frame: `x,y,z[,yaw_degrees]`.
+    /// Robot base in the planning frame, metres: `x,y,z[,yaw_degrees]`.
+    /// The planning frame is the capture's for a capture's run (its axes and
+    /// origin) and the scene's otherwise, scaled by --metres-per-unit.
     #[arg(long, default_value = "-0.6,0,-0.2,0", allow_hyphen_values = true)]
     pub base_pose: String,
+    /// Metres per unit of that frame. Our synthetic scenes are in metres;
+    /// a COLMAP capture's units are whatever its reconstruction chose, so
+    /// give its scale (from a known length) for the robot to reach right.
+    #[arg(long, default_value_t = 1.0)]
+    pub metres_per_unit: f64,
     /// Waypoints, both ends included.
     #[arg(long, default_value_t = 20, value_parser = crate::args::count(2, 100_000))]
     pub waypoints: usize,
@@ -61,6 +70,52 @@ pub fn parse_base_pose(s: &str) -> Result<Rigid> {
     ))
 }
 
+/// The frame plans are made in: the capture's (for a capture's run) or the
+/// scene's, in metres.
+struct PlanFrame {
+    capture: Option<CaptureFrame>,
+    metres: f64,
+}
+
+impl PlanFrame {
+    fn point(&self, scene: DVec3) -> DVec3 {
+        self.metres * self.capture.map_or(scene, |c| c.point_from(scene))
+    }
+
+    fn scene_point(&self, p: DVec3) -> DVec3 {
+        let p = p / self.metres;
+        self.capture.map_or(p, |c| c.point_into(p))
+    }
+
+    /// A value in report units (capture units for a capture's slide) in
+    /// the planning frame.
+    fn value(&self, kind: JointKind, v: f64) -> f64 {
+        match kind {
+            JointKind::Revolute => v,
+            JointKind::Prismatic => self.metres * v,
+        }
+    }
+
+    /// A value in report units as the model's scene value.
+    fn scene_value(&self, kind: JointKind, v: f64) -> f64 {
+        match (kind, &self.capture) {
+            (JointKind::Prismatic, Some(c)) => v / c.length_from(1.0),
+            _ => v,
+        }
+    }
+
+    fn screw(&self, scene: &Screw, joint: &JointReport) -> Screw {
+        let axis = DVec3::from_array(joint.axis);
+        let dir = self.capture.map_or(axis, |c| c.direction_from(axis));
+        match scene.kind {
+            JointKind::Revolute => {
+                Screw::revolute(dir, self.point(DVec3::from_array(joint.origin)))
+            }
+            JointKind::Prismatic => Screw::prismatic(dir),
+        }
+    }
+}
+
 /// Runs `plan`.
 pub fn plan(a: &PlanArgs) -> Result<()> {
     crate::run_files::check_out(&a.out)?;
@@ -83,7 +138,21 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
             a.out.display()
         );
     }
-    let [lo, hi] = joint.limits;
+    if !(a.metres_per_unit.is_finite() && a.metres_per_unit > 0.0) {
+        bail!(
+            "--metres-per-unit {} must be a positive number",
+            a.metres_per_unit
+        );
+    }
+    let frame = PlanFrame {
+        capture: report.capture,
+        metres: a.metres_per_unit,
+    };
+    let shown = match &report.capture {
+        Some(c) => joint.in_capture(c),
+        None => joint.clone(),
+    };
+    let [lo, hi] = shown.limits;
     for (flag, v) in [("--from", a.from), ("--to", a.to)] {
         if !(lo..=hi).contains(&v) && !a.allow_outside_limits {
             bail!(
@@ -94,12 +163,16 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         }
     }
     let j = joint.screw;
-    let screw = model.screws.screw(j);
+    let screw = frame.screw(&model.screws.screw(j), joint);
     // The part's Gaussians, at the model's reference pose (all values 0).
     let points: Vec<DVec3> = (0..model.gaussians.len())
         .filter(|&i| model.dominant_part(i) == j + 1)
-        .map(|i| DVec3::from_array(model.gaussians.means[i].map(f64::from)))
+        .map(|i| frame.point(DVec3::from_array(model.gaussians.means[i].map(f64::from))))
         .collect();
+    let (from, to) = (
+        frame.value(joint.kind, a.from),
+        frame.value(joint.kind, a.to),
+    );
     let base = parse_base_pose(&a.base_pose)?;
     let robot = Panda::new(base);
     let aff = affordance(&points, &screw, base.translation)
@@ -109,18 +182,19 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         approach_offset: a.approach,
         ..TrajectoryOptions::default()
     };
-    let traj =
-        trajectory::plan(&robot, &screw, aff.point, a.from, a.to, &opts).with_context(|| {
-            format!(
-                "joint {} cannot be moved by the robot at {}",
-                a.joint, a.base_pose
-            )
-        })?;
+    let traj = trajectory::plan(&robot, &screw, aff.point, from, to, &opts).with_context(|| {
+        format!(
+            "joint {} cannot be moved by the robot at {}",
+            a.joint, a.base_pose
+        )
+    })?;
     let json = serde_json::json!({
         "joint": a.joint,
         "type": joint.kind,
         "from": a.from,
         "to": a.to,
+        "frame": if report.capture.is_some() { "capture" } else { "scene" },
+        "metres_per_unit": a.metres_per_unit,
         "affordance": aff.point.to_array(),
         "base_pose": base.to_rows(),
         "max_joint_step": traj.max_joint_step(),
@@ -135,7 +209,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         bail!("--camera {} is not a rig camera (0-47)", a.camera);
     };
     let mut values = vec![0.0; model.screws.len()];
-    values[j] = a.from;
+    values[j] = frame.scene_value(joint.kind, a.from);
     let rgb = render_rgb(&model, &values, cam)?;
     let (w, h) = (cam.intrinsics.width, cam.intrinsics.height);
     let mut canvas = Canvas::new(w, h, [255, 255, 255, 255]);
@@ -152,7 +226,7 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
         .waypoints
         .iter()
         .map(|wp| {
-            cam.project(DVec3::from_array(wp.tip))
+            cam.project(frame.scene_point(DVec3::from_array(wp.tip)))
                 .map(|(uv, _)| (uv.x, uv.y))
         })
         .collect();
@@ -165,7 +239,10 @@ pub fn plan(a: &PlanArgs) -> Result<()> {
             canvas.line(p.0, p.1, q.0, q.1, 2, colour);
         }
     }
-    if let Some((x, y)) = cam.project(aff.point).map(|(uv, _)| (uv.x, uv.y)) {
+    if let Some((x, y)) = cam
+        .project(frame.scene_point(aff.point))
+        .map(|(uv, _)| (uv.x, uv.y))
+    {
         canvas.fill_rect(x as i64 - 3, y as i64 - 3, 7, 7, [20, 160, 40, 255]);
     }
     canvas.text(

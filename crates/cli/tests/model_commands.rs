@@ -475,3 +475,97 @@ fn view_serves_the_run_on_the_loopback_address_and_refuses_a_missing_one() {
     let (ok, _, err) = screwsplat(&["view", run.to_str().unwrap(), "--host", "localhost"]);
     assert!(!ok && err.contains("--host"), "{err}");
 }
+
+#[test]
+fn a_captures_plan_is_made_in_its_frame_and_metres() {
+    use screwsplat_math::CaptureFrame;
+    use screwsplat_math::glam::DMat3;
+    let dir = tempfile::tempdir().unwrap();
+    let scene_run = dir.path().join("scene");
+    let capture_run = dir.path().join("capture");
+    for run in [&scene_run, &capture_run] {
+        std::fs::create_dir_all(run).unwrap();
+        write_run(run);
+    }
+    // The same run as if fitted from a capture whose frame is turned 0.4 rad
+    // about z, moved, and at half the scene's scale.
+    let c = CaptureFrame {
+        scale: 0.5,
+        rotation: DMat3::from_rotation_z(0.4),
+        centre: DVec3::new(0.2, -0.1, 0.3),
+    };
+    let report_path = capture_run.join("report.json");
+    let mut report: RunReport =
+        serde_json::from_slice(&std::fs::read(&report_path).unwrap()).unwrap();
+    report.set_capture(Some(c));
+    std::fs::write(&report_path, serde_json::to_vec_pretty(&report).unwrap()).unwrap();
+
+    let plan = |run: &Path, base: &str, metres: &str| {
+        let out = run.join("plan.json");
+        let (ok, _, err) = screwsplat(&[
+            "plan",
+            run.to_str().unwrap(),
+            "--joint",
+            "0",
+            "--from",
+            "0",
+            "--to",
+            "0.5",
+            "--base-pose",
+            base,
+            "--metres-per-unit",
+            metres,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "plan failed: {err}");
+        serde_json::from_slice::<serde_json::Value>(&std::fs::read(&out).unwrap()).unwrap()
+    };
+    let scene = plan(&scene_run, "-0.6,0,-0.2,0", "1");
+    // The same robot base, given in the capture's frame: one capture unit
+    // is 0.5 scene units, so 0.5 metres.
+    let metric = |p: DVec3| c.scale * c.point_from(p);
+    let b = metric(DVec3::new(-0.6, 0.0, -0.2));
+    let base = format!("{},{},{},{}", b.x, b.y, b.z, (-0.4f64).to_degrees());
+    let capture = plan(&capture_run, &base, "0.5");
+    assert_eq!(scene["frame"], "scene");
+    assert_eq!(capture["frame"], "capture");
+    let v3 = |v: &serde_json::Value| {
+        let t: Vec<f64> = serde_json::from_value(v.clone()).unwrap();
+        DVec3::new(t[0], t[1], t[2])
+    };
+    let (ws, wc) = (
+        scene["waypoints"].as_array().unwrap(),
+        capture["waypoints"].as_array().unwrap(),
+    );
+    assert_eq!(ws.len(), wc.len());
+    for (s, k) in ws.iter().zip(wc) {
+        let d = (metric(v3(&s["tip"])) - v3(&k["tip"])).length();
+        assert!(d < 1e-6, "tip {d} apart");
+        // The gripper's centre follows; its roll about the approach is
+        // chosen in the planning frame's axes, so the robot's joints may differ.
+        let g = |w: &serde_json::Value| {
+            let m: [[f64; 4]; 4] = serde_json::from_value(w["gripper"].clone()).unwrap();
+            DVec3::new(m[0][3], m[1][3], m[2][3])
+        };
+        let d = (metric(g(s)) - g(k)).length();
+        assert!(d < 1e-5, "gripper {d} apart");
+    }
+    let d = (metric(v3(&scene["affordance"])) - v3(&capture["affordance"])).length();
+    assert!(d < 1e-6, "affordance {d} apart");
+    let (ok, _, err) = screwsplat(&[
+        "plan",
+        capture_run.to_str().unwrap(),
+        "--joint",
+        "0",
+        "--from",
+        "0",
+        "--to",
+        "0.5",
+        "--metres-per-unit",
+        "0",
+        "--out",
+        capture_run.join("p.json").to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--metres-per-unit"), "{err}");
+}
