@@ -11,7 +11,7 @@ RENDER is render_capture.py's output (the official layout). OUT gets
 * masks/config_<k>/image_<v>.jpg.png: object masks (what SAM would give),
   from the render's planar depth (the room lies beyond MASK_DEPTH);
 * sparse/0: COLMAP's model of all photos at once (Debian's colmap, CPU SIFT,
-  one SIMPLE_RADIAL camera, exhaustive matching, the incremental mapper);
+  one SIMPLE_RADIAL camera, at most 2048 features a photo, exhaustive matching, the incremental mapper);
   the static room and base anchor one frame for every configuration;
 * truth/: gt.json and the true camera centres, for score.py only; the fit
   never reads them.
@@ -30,6 +30,9 @@ import numpy as np
 from PIL import Image
 
 MASK_DEPTH_MM = 2000
+# COLMAP's default of 8192 makes CPU matching of 80 photos take most of an
+# hour; 2048 per photo register every photo here.
+MAX_FEATURES = 2048
 
 
 def run(cmd, log):
@@ -75,7 +78,8 @@ def main():
     times = {}
     times["features"] = run(["colmap", "feature_extractor", "--database_path", db, "--image_path", images,
                              "--ImageReader.single_camera", "1", "--ImageReader.camera_model", "SIMPLE_RADIAL",
-                             "--SiftExtraction.use_gpu", "0"], log)
+                             "--SiftExtraction.use_gpu", "0",
+                             "--SiftExtraction.max_num_features", str(MAX_FEATURES)], log)
     times["matching"] = run(["colmap", "exhaustive_matcher", "--database_path", db,
                              "--SiftMatching.use_gpu", "0"], log)
     os.makedirs(os.path.join(out, "sparse"))

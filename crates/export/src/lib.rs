@@ -18,6 +18,7 @@ pub mod anim;
 pub mod error;
 pub mod ply;
 pub mod summary;
+mod texture;
 pub mod urdf;
 
 #[cfg(test)]

@@ -28,9 +28,12 @@
 //!   hull at [`UrdfOptions::density`] (masses cannot be seen in images: the
 //!   density is a stated assumption). Part meshes of screws without a
 //!   recovered joint stay fixed to the base as extra geometry of
-//!   `base_link` (with a note). Each visual has a material of its part's
-//!   mean colour (the Gaussians' view-independent colour, weighted by
-//!   opacity and footprint).
+//!   `base_link` (with a note). Each visual mesh is textured: every vertex
+//!   takes the colour of its part's nearest Gaussians (their
+//!   view-independent colour), baked into `meshes/<file>.png` through the
+//!   material `meshes/<file>.mtl`; the visual also has a material of its
+//!   part's mean colour (weighted by opacity and footprint), for simulators
+//!   that read no textures.
 //! - An XML comment states the units and size of the object: lengths are
 //!   the fit's scene units (those of the dataset's cameras; metres for
 //!   datasets made by `synth`), with the bounding box of the meshes.
@@ -41,6 +44,7 @@
 //! gives a single-link URDF, and [`UrdfExport::notes`] says so.
 
 use crate::error::{ExportError, Result, create_dir};
+use crate::texture::{PartColours, bake};
 use glam::DVec3;
 use screwsplat_geometry::{MassProperties, Mesh, convex_hull, mass_properties, simplify};
 use screwsplat_math::{CaptureFrame, JointKind};
@@ -162,6 +166,9 @@ pub struct UrdfExport {
     pub urdf: PathBuf,
     /// The mesh files, in the order the links list them.
     pub meshes: Vec<PathBuf>,
+    /// The visual meshes' textures (`meshes/<file>.png`, each with its
+    /// material `meshes/<file>.mtl`), in the same order.
+    pub textures: Vec<PathBuf>,
     /// Links written (the base and one per joint).
     pub links: usize,
     /// Joints written.
@@ -355,11 +362,53 @@ pub fn write_urdf(
     let xml = urdf_xml(name, &links, &checked, opts, &size);
 
     let mut mesh_files = Vec::new();
+    let mut textures = Vec::new();
     create_dir(&dir.join("meshes"))?;
+    let mut part_colours: Vec<Option<PartColours>> =
+        (0..model.gaussians.n_parts).map(|_| None).collect();
     for link in &links {
         for (file, mesh) in &link.geometry {
             let path = dir.join(mesh_path(file));
-            mesh.write_obj(&path)?;
+            let part = part_of_file(file).min(part_colours.len().saturating_sub(1));
+            let source = part_colours[part].get_or_insert_with(|| PartColours::new(model, part));
+            let colours: Option<Vec<[f64; 3]>> =
+                mesh.vertices
+                    .iter()
+                    .map(|v| {
+                        source.at(link
+                            .to_scene(DVec3::from_array(v.map(f64::from)), opts.capture.as_ref()))
+                    })
+                    .collect();
+            match colours {
+                Some(colours) => {
+                    let baked = bake(&mesh.triangles, &colours)?;
+                    let (mtl, png) = (format!("{file}.mtl"), format!("{file}.png"));
+                    mesh.validate()?;
+                    let obj = mesh.encode_obj_textured(&baked.uvs, &mtl, file)?;
+                    write_atomic(&path, obj.as_bytes())?;
+                    let texture_path = dir.join("meshes").join(&png);
+                    let mut bytes = Vec::new();
+                    baked
+                        .texture
+                        .write_to(
+                            &mut std::io::Cursor::new(&mut bytes),
+                            image::ImageFormat::Png,
+                        )
+                        .map_err(|e| ExportError::Options(format!("cannot encode {png}: {e}")))?;
+                    write_atomic(&texture_path, &bytes)?;
+                    let material = format!(
+                        "# the colours of the part's Gaussians, per vertex, baked\nnewmtl {file}\nKa 0 0 0\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png}\n"
+                    );
+                    write_atomic(&dir.join("meshes").join(&mtl), material.as_bytes())?;
+                    textures.push(texture_path);
+                }
+                None => {
+                    notes.push(format!(
+                        "{file}: its part has no Gaussians to colour it; no texture"
+                    ));
+                    mesh.write_obj(&path)?;
+                }
+            }
             mesh_files.push(path);
         }
         if let Some((hull, _)) = &link.collision {
@@ -373,6 +422,7 @@ pub fn write_urdf(
     Ok(UrdfExport {
         urdf,
         meshes: mesh_files,
+        textures,
         links: links.len(),
         joints: checked.len(),
         notes,
@@ -432,6 +482,29 @@ struct Link {
     collision: Option<(Mesh, MassProperties)>,
     /// The part's colour, as the visual's material.
     colour: Option<[f64; 3]>,
+    /// Where the link frame's origin is in the scene frame (the joint's
+    /// origin; zero for the base), before any move into a capture's frame.
+    scene_offset: DVec3,
+}
+
+impl Link {
+    /// A point of this link's meshes, as written, in the model's scene
+    /// frame at joint values 0.
+    fn to_scene(&self, p: DVec3, capture: Option<&CaptureFrame>) -> DVec3 {
+        match capture {
+            None => p + self.scene_offset,
+            Some(c) if self.name == "base_link" => c.point_into(p),
+            Some(c) => c.scale * (c.rotation * p) + self.scene_offset,
+        }
+    }
+}
+
+/// The part whose mesh a visual file stem names: `base_link` is part 0,
+/// `base_link_part_<p>` and `part_<p>` part `p`.
+fn part_of_file(file: &str) -> usize {
+    file.rsplit_once("part_")
+        .and_then(|(_, p)| p.parse().ok())
+        .unwrap_or(0)
 }
 
 /// The mean colour of each part's Gaussians (their view-independent
@@ -553,6 +626,7 @@ fn plan_links(
         geometry: base_geometry,
         collision: None,
         colour: None,
+        scene_offset: DVec3::ZERO,
     }];
     for c in checked {
         let link = format!("part_{}", c.screw + 1);
@@ -572,6 +646,7 @@ fn plan_links(
             geometry,
             collision: None,
             colour: None,
+            scene_offset: c.origin,
         });
     }
     links
@@ -899,6 +974,130 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Each visual mesh's texture, sampled at its vertices' texture
+    /// coordinates, by link name.
+    fn texture_at_vertices(urdf: &Path) -> Vec<(String, Vec<[u8; 3]>)> {
+        let dir = urdf.parent().unwrap();
+        let robot = urdf_rs::read_file(urdf).unwrap();
+        let mut out = Vec::new();
+        for link in &robot.links {
+            for v in &link.visual {
+                let urdf_rs::Geometry::Mesh { filename, .. } = &v.geometry else {
+                    panic!();
+                };
+                let obj = std::fs::read_to_string(dir.join(filename)).unwrap();
+                let mtl = obj
+                    .lines()
+                    .find_map(|l| l.strip_prefix("mtllib "))
+                    .expect("a material file");
+                let mtl = std::fs::read_to_string(dir.join("meshes").join(mtl)).unwrap();
+                let png = mtl
+                    .lines()
+                    .find_map(|l| l.strip_prefix("map_Kd "))
+                    .expect("a texture");
+                let tex = image::open(dir.join("meshes").join(png)).unwrap().to_rgb8();
+                let (w, h) = tex.dimensions();
+                let texels = obj
+                    .lines()
+                    .filter_map(|l| l.strip_prefix("vt "))
+                    .map(|l| {
+                        let uv: Vec<f64> =
+                            l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                        let x = (uv[0] * w as f64).floor() as u32;
+                        let y = ((1.0 - uv[1]) * h as f64).floor() as u32;
+                        tex.get_pixel(x.min(w - 1), y.min(h - 1)).0
+                    })
+                    .collect();
+                out.push((link.name.clone(), texels));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn each_visual_is_textured_with_its_parts_colours_in_either_frame() {
+        let c = CaptureFrame {
+            scale: 0.25,
+            rotation: DMat3::from_rotation_x(0.9) * DMat3::from_rotation_z(-0.4),
+            centre: DVec3::new(3.0, -1.0, 2.0),
+        };
+        // One colour per part: every texel of a link's texture is it.
+        let mut model = test_model();
+        let rgb = [[0.8f32, 0.2, 0.1], [0.1, 0.7, 0.2], [0.2, 0.3, 0.9]];
+        let parts: Vec<usize> = (0..model.gaussians.len())
+            .map(|i| model.dominant_part(i))
+            .collect();
+        let n = model.gaussians.sh_coeffs * 3;
+        for (i, p) in parts.iter().enumerate() {
+            for k in 0..3 {
+                model.gaussians.sh[i * n + k] = (rgb[*p][k] - 0.5) / screwsplat_render::SH_C0;
+            }
+        }
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
+        let meshes = meshes();
+        let dir = tempfile::tempdir().unwrap();
+        let r = write_urdf(
+            dir.path(),
+            &model,
+            &joints,
+            &meshes,
+            &UrdfOptions::default(),
+        )
+        .unwrap();
+        assert_eq!(r.textures.len(), 3);
+        for (link, texels) in texture_at_vertices(&r.urdf) {
+            let part = part_of_file(&link);
+            let want = rgb[part].map(|v| (v * 255.0).round() as i32);
+            assert!(!texels.is_empty());
+            for t in texels {
+                for k in 0..3 {
+                    assert!(
+                        (t[k] as i32 - want[k]).abs() <= 1,
+                        "{link}: {t:?} vs {want:?}"
+                    );
+                }
+            }
+        }
+        // Colours that vary over each part: the capture's URDF, whose meshes
+        // are the same ones moved, samples the Gaussians at the same places.
+        let model = test_model();
+        let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
+        let scene_dir = tempfile::tempdir().unwrap();
+        let capture_dir = tempfile::tempdir().unwrap();
+        let scene = write_urdf(
+            scene_dir.path(),
+            &model,
+            &joints,
+            &meshes,
+            &UrdfOptions::default(),
+        )
+        .unwrap();
+        let opts = UrdfOptions {
+            capture: Some(c),
+            ..UrdfOptions::default()
+        };
+        let capture = write_urdf(capture_dir.path(), &model, &joints, &meshes, &opts).unwrap();
+        let (a, b) = (
+            texture_at_vertices(&scene.urdf),
+            texture_at_vertices(&capture.urdf),
+        );
+        // Vertices pass through f32 in either frame: a grey level may round
+        // the other way.
+        assert_eq!(a.len(), b.len());
+        for ((la, ta), (lb, tb)) in a.iter().zip(&b) {
+            assert_eq!((la, ta.len()), (lb, tb.len()));
+            for (x, y) in ta.iter().zip(tb) {
+                assert!(
+                    (0..3).all(|k| (x[k] as i32 - y[k] as i32).abs() <= 1),
+                    "{la}: {x:?} vs {y:?}"
+                );
+            }
+        }
+        let distinct: std::collections::BTreeSet<[u8; 3]> =
+            a.iter().flat_map(|(_, t)| t.iter().copied()).collect();
+        assert!(distinct.len() > 3, "the colours do not vary: {distinct:?}");
     }
 
     #[test]

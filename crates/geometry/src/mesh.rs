@@ -222,6 +222,41 @@ impl Mesh {
         s
     }
 
+    /// The mesh as Wavefront OBJ text with texture coordinates: `uvs` holds
+    /// three per triangle (its corners in order, OBJ's `v` up), and the
+    /// faces use material `material` of the file `mtllib`.
+    pub fn encode_obj_textured(
+        &self,
+        uvs: &[[f32; 2]],
+        mtllib: &str,
+        material: &str,
+    ) -> Result<String> {
+        use std::fmt::Write as _;
+        if uvs.len() != 3 * self.triangles.len() {
+            return Err(GeometryError::Parameter(format!(
+                "{} texture coordinates for {} triangles (3 each)",
+                uvs.len(),
+                self.triangles.len()
+            )));
+        }
+        let mut s = String::with_capacity(40 * self.vertices.len() + 70 * self.triangles.len());
+        s.push_str("# screwsplat-geometry mesh\n");
+        let _ = writeln!(s, "mtllib {mtllib}");
+        for [x, y, z] in &self.vertices {
+            let _ = writeln!(s, "v {x} {y} {z}");
+        }
+        for [u, v] in uvs {
+            let _ = writeln!(s, "vt {u} {v}");
+        }
+        let _ = writeln!(s, "usemtl {material}");
+        for (t, [a, b, c]) in self.triangles.iter().enumerate() {
+            let (a, b, c) = (*a as u64 + 1, *b as u64 + 1, *c as u64 + 1);
+            let k = 3 * t as u64;
+            let _ = writeln!(s, "f {a}/{} {b}/{} {c}/{}", k + 1, k + 2, k + 3);
+        }
+        Ok(s)
+    }
+
     /// Writes the mesh as Wavefront OBJ, atomically.
     pub fn write_obj(&self, path: &Path) -> Result<()> {
         self.validate()?;
