@@ -1031,8 +1031,8 @@ mod tests {
             .collect();
         let n = model.gaussians.sh_coeffs * 3;
         for (i, p) in parts.iter().enumerate() {
-            for k in 0..3 {
-                model.gaussians.sh[i * n + k] = (rgb[*p][k] - 0.5) / screwsplat_render::SH_C0;
+            for (k, v) in rgb[*p].iter().enumerate() {
+                model.gaussians.sh[i * n + k] = (v - 0.5) / screwsplat_render::SH_C0;
             }
         }
         let joints = screwsplat_run::joints(&model, screwsplat_model::ACTIVE_CONFIDENCE);
