@@ -22,6 +22,8 @@ Needs numpy, Pillow and the colmap binary.
 import json
 import os
 import shutil
+import sqlite3
+import struct
 import subprocess
 import sys
 import time
@@ -42,6 +44,18 @@ def run(cmd, log):
         f.flush()
         subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, check=True)
     return time.time() - t
+
+
+def set_calibrated_camera(db, k, width, height):
+    """Every photo to one PINHOLE camera with intrinsics k, as known."""
+    con = sqlite3.connect(db)
+    params = struct.pack("4d", k[0, 0], k[1, 1], k[0, 2], k[1, 2])
+    con.execute("DELETE FROM cameras")
+    con.execute("INSERT INTO cameras (camera_id, model, width, height, params, prior_focal_length) "
+                "VALUES (1, 1, ?, ?, ?, 1)", (width, height, params))
+    con.execute("UPDATE images SET camera_id = 1")
+    con.commit()
+    con.close()
 
 
 def main():
@@ -77,16 +91,32 @@ def main():
     images = os.path.join(out, "images")
     times = {}
     times["features"] = run(["colmap", "feature_extractor", "--database_path", db, "--image_path", images,
-                             "--ImageReader.single_camera", "1", "--ImageReader.camera_model", "SIMPLE_RADIAL",
+                             "--ImageReader.single_camera", "1", "--ImageReader.camera_model", "PINHOLE",
                              "--SiftExtraction.use_gpu", "0",
                              "--SiftExtraction.max_num_features", str(MAX_FEATURES)], log)
+    k = np.load(os.path.join(src, "train", str(configs[0]), "intrinsic.npy"))
+    width, height = rgb.size
+    set_calibrated_camera(db, k, width, height)
     times["matching"] = run(["colmap", "exhaustive_matcher", "--database_path", db,
                              "--SiftMatching.use_gpu", "0"], log)
-    os.makedirs(os.path.join(out, "sparse"))
-    times["mapping"] = run(["colmap", "mapper", "--database_path", db, "--image_path", images,
-                            "--output_path", os.path.join(out, "sparse")], log)
-    models = sorted(os.listdir(os.path.join(out, "sparse")))
-    times["models"] = models
+    fixed = ["--Mapper.ba_refine_focal_length", "0", "--Mapper.ba_refine_principal_point", "0",
+             "--Mapper.ba_refine_extra_params", "0"]
+    first = os.path.join(out, "first")
+    os.makedirs(first)
+    listing = os.path.join(out, "first_configuration.txt")
+    with open(listing, "w") as f:
+        f.write("\n".join(n for n in sorted(centres) if n.startswith(f"config_{configs[0]}/")) + "\n")
+    times["mapping_first"] = run(["colmap", "mapper", "--database_path", db, "--image_path", images,
+                                  "--output_path", first, "--image_list_path", listing] + fixed, log)
+    sparse = os.path.join(out, "sparse", "0")
+    os.makedirs(sparse)
+    times["registering"] = run(["colmap", "image_registrator", "--database_path", db,
+                                "--input_path", os.path.join(first, "0"), "--output_path", sparse] + fixed, log)
+    times["bundle_adjustment"] = run(["colmap", "bundle_adjuster", "--input_path", sparse, "--output_path", sparse,
+                                      "--BundleAdjustment.refine_focal_length", "0",
+                                      "--BundleAdjustment.refine_principal_point", "0",
+                                      "--BundleAdjustment.refine_extra_params", "0"], log)
+    times["first_models"] = sorted(os.listdir(first))
     with open(os.path.join(out, "truth", "colmap_times.json"), "w") as f:
         json.dump(times, f, indent=1)
     print(json.dumps(times))

@@ -90,6 +90,11 @@ enum Command {
     View(view::ViewArgs),
 }
 
+/// Fewest points on the object `--init-points` starts from; with fewer,
+/// the fit starts from random Gaussians (a sparse model of a plain object
+/// holds most of its points on the surroundings).
+const MIN_SEED_POINTS: usize = 200;
+
 #[derive(clap::Args)]
 struct FitArgs {
     /// Dataset folder (any layout `info` reads) with at least two configurations.
@@ -122,9 +127,12 @@ pub(crate) struct RunFolderArgs {
     /// uniform, as in the paper.
     #[arg(long)]
     pub(crate) init_ply: Option<PathBuf>,
-    /// Start from the points of the dataset's COLMAP model (`points3D`),
-    /// moved into the scene frame, instead of random Gaussians, as 3DGS
-    /// starts from structure from motion (COLMAP datasets only).
+    /// Start from the points of the dataset's COLMAP model (`points3D`)
+    /// that lie on the object (inside its masks in at least half the
+    /// views that see them), moved into the scene frame, instead of random
+    /// Gaussians, as 3DGS starts from structure from motion (COLMAP
+    /// datasets only; with fewer than 200 such points the fit starts from
+    /// random Gaussians and says so).
     #[arg(long, conflicts_with = "init_ply")]
     pub(crate) init_points: bool,
 }
@@ -275,28 +283,46 @@ fn run(cli: Cli, given: Vec<String>) -> Result<()> {
                         .with_context(|| format!("cannot start from {}", p.display()))?,
                 ),
                 None if a.run.init_points => {
-                    use screwsplat_data::colmap::{read_sparse, seed_points, sparse_dir};
+                    use screwsplat_data::colmap::{
+                        points_on_object, read_sparse, seed_points, sparse_dir,
+                    };
                     let (Some(capture), Some(dir)) = (ds.capture, sparse_dir(&a.dataset)) else {
                         bail!(
                             "--init-points starts from a COLMAP model's points3D, and {} is not a COLMAP dataset",
                             a.dataset.display()
                         );
                     };
-                    let points: Vec<([f32; 3], [f32; 3])> =
-                        seed_points(&read_sparse(&dir)?, &capture)
+                    let all = seed_points(&read_sparse(&dir)?, &capture);
+                    if all.is_empty() {
+                        bail!("--init-points: {} has no points3D", dir.display());
+                    }
+                    let on_object = points_on_object(&all, &ds);
+                    if on_object.len() < MIN_SEED_POINTS {
+                        eprintln!(
+                            "note: --init-points: only {} of the {} points3D lie on the object (inside its masks), \
+                             fewer than {MIN_SEED_POINTS}: starting from random Gaussians instead",
+                            on_object.len(),
+                            all.len()
+                        );
+                        None
+                    } else {
+                        eprintln!(
+                            "starting from the {} of {} points3D that lie on the object (inside its masks)",
+                            on_object.len(),
+                            all.len()
+                        );
+                        let points: Vec<([f32; 3], [f32; 3])> = on_object
                             .into_iter()
                             .map(|(p, c)| (p.map(|v| v as f32), c))
                             .collect();
-                    if points.is_empty() {
-                        bail!("--init-points: {} has no points3D", dir.display());
+                        Some(
+                            Splats::from_points(&points)
+                                .and_then(|s| s.to_part_gaussians(&Parts::Uniform, &import))
+                                .with_context(|| {
+                                    format!("cannot start from the points in {}", dir.display())
+                                })?,
+                        )
                     }
-                    Some(
-                        Splats::from_points(&points)
-                            .and_then(|s| s.to_part_gaussians(&Parts::Uniform, &import))
-                            .with_context(|| {
-                                format!("cannot start from the points in {}", dir.display())
-                            })?,
-                    )
                 }
                 None => None,
             };

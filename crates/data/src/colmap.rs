@@ -973,9 +973,115 @@ pub fn seed_points(model: &SparseModel, frame: &CaptureFrame) -> Vec<([f64; 3], 
         .collect()
 }
 
+/// Share of the views a seed point projects into whose object mask must
+/// cover it for [`points_on_object`] to keep it.
+pub const ON_OBJECT_SHARE: f64 = 0.5;
+
+/// The seed points (scene frame) that lie on the object: those covered by
+/// the object's mask (alpha times mask, at least one half) in at least
+/// [`ON_OBJECT_SHARE`] of the training views they project into. Structure
+/// from motion finds most of its points on the textured surroundings, which
+/// the masks take out of the fit; a dataset without masks keeps every
+/// point.
+pub fn points_on_object(
+    points: &[([f64; 3], [f32; 3])],
+    dataset: &Dataset,
+) -> Vec<([f64; 3], [f32; 3])> {
+    let frames: Vec<&Frame> = dataset
+        .configurations
+        .iter()
+        .flat_map(|c| &c.frames)
+        .collect();
+    points
+        .iter()
+        .filter(|(p, _)| {
+            let (mut seen, mut covered) = (0usize, 0usize);
+            for f in &frames {
+                let Some((x, y)) = f.camera.project_to_pixel(DVec3::from_array(*p)) else {
+                    continue;
+                };
+                if x >= f.image.width() || y >= f.image.height() {
+                    continue;
+                }
+                seen += 1;
+                let alpha = f.image.get_pixel(x, y).0[3] as f64 / 255.0;
+                let mask = f
+                    .mask
+                    .as_ref()
+                    .filter(|m| m.dimensions() == f.image.dimensions())
+                    .map_or(1.0, |m| m.get_pixel(x, y).0[0] as f64 / 255.0);
+                if alpha * mask >= 0.5 {
+                    covered += 1;
+                }
+            }
+            seen > 0 && covered as f64 >= ON_OBJECT_SHARE * seen as f64
+        })
+        .copied()
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seed_points_are_kept_where_the_masks_cover_them() {
+        let k = Intrinsics {
+            fx: 40.0,
+            fy: 40.0,
+            cx: 20.0,
+            cy: 20.0,
+            width: 40,
+            height: 40,
+        };
+        // Four cameras round the origin; each mask covers a disc of radius
+        // 8 pixels about the image centre (the object, 0.2 units across).
+        let frames: Vec<Frame> = [0.0f64, 1.0, 2.0, 3.0]
+            .iter()
+            .map(|i| {
+                let a = i * std::f64::consts::FRAC_PI_2;
+                let eye = DVec3::new(a.cos(), a.sin(), 0.3);
+                let mask = GrayImage::from_fn(40, 40, |x, y| {
+                    let (dx, dy) = (x as f64 + 0.5 - 20.0, y as f64 + 0.5 - 20.0);
+                    image::Luma([if dx * dx + dy * dy < 64.0 { 255 } else { 0 }])
+                });
+                Frame {
+                    name: format!("{i}"),
+                    camera: Camera::look_at(k, eye, DVec3::ZERO, DVec3::Z),
+                    image: RgbaImage::from_pixel(40, 40, image::Rgba([9, 9, 9, 255])),
+                    mask: Some(mask),
+                    depth: None,
+                    segmentation: None,
+                }
+            })
+            .collect();
+        let ds = Dataset {
+            source: "x".into(),
+            format: Format::Memory,
+            configurations: vec![Configuration {
+                name: "0".into(),
+                values: None,
+                frames,
+            }],
+            eval: vec![],
+            ground_truth: None,
+            capture: None,
+        };
+        let c = [0.5f32; 3];
+        let on = ([0.02, -0.03, 0.01], c);
+        // Behind the object seen from camera 0 (on its axis), beside it
+        // from the other three.
+        let behind = ([-0.35, 0.0, -0.105], c);
+        let far = ([0.0, 5.0, 3.0], c);
+        let kept = points_on_object(&[on, behind, far], &ds);
+        assert_eq!(kept, vec![on]);
+        // Without masks every point is kept that some view sees.
+        let mut open = ds.clone();
+        for f in &mut open.configurations[0].frames {
+            f.mask = None;
+        }
+        assert_eq!(points_on_object(&[on, behind], &open).len(), 2);
+    }
 
     #[test]
     fn distortion_moves_points_outward_with_positive_k1_and_none_stays() {
