@@ -4,12 +4,15 @@ capture, and run structure from motion on it as a user would.
 
     make_capture.py RENDER OUT
 
-RENDER is render_capture.py's output (the official layout). OUT gets
+RENDER is render_capture.py's output (the official layout and room.json).
+OUT gets
 
 * images/config_<k>/image_<v>.jpg: the photos, one folder per configuration
   (JPEG, quality 95, no alpha: what a camera gives);
-* masks/config_<k>/image_<v>.jpg.png: object masks (what SAM would give),
-  from the render's planar depth (the room lies beyond MASK_DEPTH);
+* masks/config_<k>/image_<v>.jpg.png: object masks (what SAM would give):
+  the pixels whose rendered depth is nearer than the room and the floor of
+  room.json along the pixel's ray, by a margin that grows with the depth
+  (the room sphere is drawn with facets up to 2 cm inside the true one);
 * sparse/0: COLMAP's model of all photos at once (Debian's colmap, CPU SIFT,
   one SIMPLE_RADIAL camera, at most 2048 features a photo, exhaustive matching, the incremental mapper);
   the static room and base anchor one frame for every configuration;
@@ -31,7 +34,7 @@ import time
 import numpy as np
 from PIL import Image
 
-MASK_DEPTH_MM = 2000
+MASK_MARGIN = (0.005, 0.012)  # units, plus units per unit of depth
 # COLMAP's default of 8192 makes CPU matching of 80 photos take most of an
 # hour; 2048 per photo register every photo here.
 MAX_FEATURES = 2048
@@ -44,6 +47,26 @@ def run(cmd, log):
         f.flush()
         subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, check=True)
     return time.time() - t
+
+
+def background_depth(k, c2w, width, height, room):
+    """Planar depth of the room sphere and the floor square per pixel."""
+    jj, ii = np.mgrid[0:height, 0:width]
+    dc = np.stack([(ii + 0.5 - k[0, 2]) / k[0, 0], (jj + 0.5 - k[1, 2]) / k[1, 1], np.ones(ii.shape)], -1)
+    d = dc @ c2w[:3, :3].T
+    o = c2w[:3, 3]
+    a = (d * d).sum(-1)
+    b = d @ o
+    c = o @ o - room["room_radius"] ** 2
+    depth = (-b + np.sqrt(np.maximum(b * b - a * c, 0.0))) / a
+    if room.get("floor_z") is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (room["floor_z"] - o[2]) / d[..., 2]
+        hit = o[:2] + t[..., None] * d[..., :2]
+        half = room["floor_size"] / 2.0
+        on = (t > 0) & (np.abs(hit) <= half).all(-1)
+        depth = np.where(on, np.minimum(depth, t), depth)
+    return depth
 
 
 def set_calibrated_camera(db, k, width, height):
@@ -66,6 +89,7 @@ def main():
         sys.exit(f"{out} exists; remove it first")
     os.makedirs(os.path.join(out, "truth"))
     shutil.copyfile(os.path.join(src, "gt.json"), os.path.join(out, "truth", "gt.json"))
+    room = json.load(open(os.path.join(src, "room.json")))
     centres = {}
     configs = sorted(int(k) for k in os.listdir(os.path.join(src, "train")))
     for k in configs:
@@ -79,9 +103,13 @@ def main():
             photo = f"{cfg}/{stem}.jpg"
             rgb.save(os.path.join(out, "images", photo), quality=95)
             depth = np.asarray(Image.open(os.path.join(d, "depths", stem.replace("image", "depth") + ".png")))
-            mask = ((depth > 0) & (depth < MASK_DEPTH_MM)).astype(np.uint8) * 255
-            Image.fromarray(mask).save(os.path.join(out, "masks", photo + ".png"))
+            depth = depth.astype(np.float64) / 1000.0
             w2c = np.load(os.path.join(d, "extrinsics", stem + ".npy"))
+            k = np.load(os.path.join(d, "intrinsic.npy"))
+            far = background_depth(k, np.linalg.inv(w2c), rgb.size[0], rgb.size[1], room)
+            margin = MASK_MARGIN[0] + MASK_MARGIN[1] * far
+            mask = ((depth > 0) & (depth < far - margin)).astype(np.uint8) * 255
+            Image.fromarray(mask).save(os.path.join(out, "masks", photo + ".png"))
             centres[photo] = (-w2c[:3, :3].T @ w2c[:3, 3]).tolist()
     with open(os.path.join(out, "truth", "camera_centres.json"), "w") as f:
         json.dump(centres, f, indent=1)

@@ -58,7 +58,7 @@ def main():
     resid = np.linalg.norm((s * (r @ src.T)).T + t - dst, axis=1) * 1000.0
     report = json.load(open(os.path.join(run, "report.json")))
     found = []
-    for j in report["capture_joints"]:
+    for j in report.get("capture_joints", []):
         a = r @ np.asarray(j["axis"])
         a /= np.linalg.norm(a)
         o = s * r @ np.asarray(j["origin"]) + t
