@@ -236,6 +236,7 @@ fn write_views(run: &Path, value: f64, out: &Path) {
         eval: Vec::new(),
         ground_truth: None,
         capture: None,
+        left_out: Vec::new(),
     };
     let meta = WriteMeta {
         object: "hand-built".into(),

@@ -14,7 +14,10 @@
 //! (`closed/0001.jpg`), or the one `configurations.json` gives it:
 //! `{"configurations": [{"name": "closed", "images": ["0001.jpg", …]}, …]}`
 //! (configurations in that order; without it, in natural order of their
-//! names). Images COLMAP did not register are left out.
+//! names). Images COLMAP did not register are left out, and so are model
+//! images `configurations.json` does not name; the dataset's warnings list
+//! both. A name in `configurations.json` that is neither in the model nor
+//! under `images/` is refused as a misspelling.
 //!
 //! PINHOLE and SIMPLE_PINHOLE cameras are used as they are;
 //! SIMPLE_RADIAL, RADIAL and OPENCV images (and their masks) are
@@ -721,6 +724,18 @@ fn assignment(
                 }
             }
         }
+        let registered: std::collections::BTreeSet<&str> =
+            model.images.iter().map(|im| im.name.as_str()).collect();
+        for im in of.keys() {
+            if !registered.contains(im.as_str()) && !root.join("images").join(im).is_file() {
+                return Err(DataError::invalid(
+                    &file,
+                    format!(
+                        "image `{im}` is neither in the COLMAP model nor under images/ (a misspelt name?)"
+                    ),
+                ));
+            }
+        }
         return Ok((names, of));
     }
     let mut names: Vec<String> = Vec::new();
@@ -737,6 +752,18 @@ fn assignment(
         };
         if !names.iter().any(|n| n == config) {
             names.push(config.to_string());
+        }
+    }
+    // A configuration whose photos COLMAP registered none of is refused
+    // (below) rather than silently missing.
+    if let Ok(entries) = std::fs::read_dir(root.join("images")) {
+        for e in entries.flatten() {
+            let Some(config) = e.file_name().to_str().map(str::to_string) else {
+                continue;
+            };
+            if !names.contains(&config) && has_photos(&e.path()) {
+                names.push(config);
+            }
         }
     }
     names.sort_by(|a, b| images::natural_cmp(a, b));
@@ -838,9 +865,9 @@ pub fn read_colmap(root: &Path) -> Result<Dataset, DataError> {
         .collect();
     let image_dir = root.join("images");
     let mask_dir = root.join("masks");
+    let left_out = left_out(&image_dir, &names, &model, &of);
     for (im, pose) in model.images.iter().zip(&w2c) {
         let Some(&k) = of.get(&im.name) else {
-            // An image configurations.json leaves out is not used.
             continue;
         };
         let cam = &model.cameras[&im.camera_id];
@@ -917,6 +944,7 @@ pub fn read_colmap(root: &Path) -> Result<Dataset, DataError> {
         eval: Vec::new(),
         ground_truth: None,
         capture: Some(frame),
+        left_out,
     };
     let origins = Origins {
         train: ds
@@ -929,6 +957,100 @@ pub fn read_colmap(root: &Path) -> Result<Dataset, DataError> {
     };
     validate_with(&ds, &origins)?;
     Ok(ds)
+}
+
+/// How many names a warning lists before it gives the rest as a count.
+const LISTED_NAMES: usize = 5;
+
+/// File extensions counted as photos when looking for images COLMAP did
+/// not register.
+const IMAGE_EXTENSIONS: [&str; 6] = ["png", "jpg", "jpeg", "tif", "tiff", "bmp"];
+
+/// Whether `path` is a file with a photo's extension.
+fn is_photo(path: &Path) -> bool {
+    path.is_file()
+        && path
+            .extension()
+            .and_then(|x| x.to_str())
+            .is_some_and(|x| IMAGE_EXTENSIONS.contains(&x.to_ascii_lowercase().as_str()))
+}
+
+/// Whether folder `dir` holds a photo.
+fn has_photos(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| entries.flatten().any(|e| is_photo(&e.path())))
+}
+
+/// `names` as `a, b, c, d, e and 4 more`.
+fn listed(names: &[String]) -> String {
+    let shown = names[..names.len().min(LISTED_NAMES)].join(", ");
+    match names.len().saturating_sub(LISTED_NAMES) {
+        0 => shown,
+        more => format!("{shown} and {more} more"),
+    }
+}
+
+/// Sentences on the images a COLMAP dataset leaves out: photos of a
+/// configuration COLMAP did not register (named by `configurations.json`
+/// or lying in a configuration's folder under `images/`), and registered
+/// images no configuration names.
+fn left_out(
+    image_dir: &Path,
+    names: &[String],
+    model: &SparseModel,
+    of: &BTreeMap<String, usize>,
+) -> Vec<String> {
+    let registered: std::collections::BTreeSet<&str> =
+        model.images.iter().map(|im| im.name.as_str()).collect();
+    let mut unregistered: Vec<Vec<String>> = vec![Vec::new(); names.len()];
+    for (im, &k) in of {
+        if !registered.contains(im.as_str()) {
+            unregistered[k].push(im.clone());
+        }
+    }
+    // In the folder layout the photos COLMAP dropped are only on disk.
+    for (k, config) in names.iter().enumerate() {
+        let Ok(entries) = std::fs::read_dir(image_dir.join(config)) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let Some(file) = e.file_name().to_str().map(str::to_string) else {
+                continue;
+            };
+            let name = format!("{config}/{file}");
+            if is_photo(&e.path()) && !registered.contains(name.as_str()) && !of.contains_key(&name)
+            {
+                unregistered[k].push(name);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for (k, mut u) in unregistered.into_iter().enumerate() {
+        if u.is_empty() {
+            continue;
+        }
+        u.sort_by(|a, b| images::natural_cmp(a, b));
+        out.push(format!(
+            "configuration `{}`: {} photo(s) that COLMAP did not register are left out ({})",
+            names[k],
+            u.len(),
+            listed(&u)
+        ));
+    }
+    let mut unassigned: Vec<String> = model
+        .images
+        .iter()
+        .filter(|im| !of.contains_key(&im.name))
+        .map(|im| im.name.clone())
+        .collect();
+    if !unassigned.is_empty() {
+        unassigned.sort_by(|a, b| images::natural_cmp(a, b));
+        out.push(format!(
+            "{} registered image(s) are in no configuration of {CONFIGURATIONS_FILE} and are left out ({})",
+            unassigned.len(),
+            listed(&unassigned)
+        ));
+    }
+    out
 }
 
 fn stem(name: &str) -> String {
@@ -1066,6 +1188,7 @@ mod tests {
             eval: vec![],
             ground_truth: None,
             capture: None,
+            left_out: Vec::new(),
         };
         let c = [0.5f32; 3];
         let on = ([0.02, -0.03, 0.01], c);

@@ -189,6 +189,10 @@ pub struct Dataset {
     /// How the reader moved a capture into the frame fits assume, where it
     /// did (COLMAP): outputs map back through it.
     pub capture: Option<CaptureFrame>,
+    /// What the reader found but did not use (images COLMAP did not
+    /// register, for example), one sentence each: [`Dataset::warnings`]
+    /// passes them on.
+    pub left_out: Vec<String>,
 }
 
 /// How close two joint values must be to count as the same configuration:
@@ -207,6 +211,7 @@ impl Dataset {
             eval: Vec::new(),
             ground_truth: None,
             capture: self.capture,
+            left_out: Vec::new(),
         }
     }
 
@@ -228,7 +233,7 @@ impl Dataset {
     /// What a fit of this dataset accepts but its user should hear about,
     /// one sentence each.
     pub fn warnings(&self) -> Vec<String> {
-        let mut out = Vec::new();
+        let mut out = self.left_out.clone();
         let unmasked = self.unmasked_frames();
         if unmasked > 0 {
             out.push(format!(

@@ -233,6 +233,7 @@ mod tests {
             eval: vec![],
             ground_truth: None,
             capture: None,
+            left_out: Vec::new(),
         };
         let same = ds.downscaled(1).unwrap();
         assert_eq!(

@@ -129,6 +129,7 @@ fn read_single_transforms(json: &Path) -> Result<Dataset, DataError> {
         eval: Vec::new(),
         ground_truth: None,
         capture: None,
+        left_out: Vec::new(),
     };
     validate_with(
         &ds,

@@ -243,6 +243,7 @@ pub fn read_official(root: &Path) -> Result<Dataset, DataError> {
         eval,
         ground_truth,
         capture: None,
+        left_out: Vec::new(),
     };
     let gt_origin = if gt.is_some() {
         gt_path
@@ -324,6 +325,7 @@ pub fn read_official_single(folder: &Path) -> Result<Dataset, DataError> {
             samples,
         }),
         capture: None,
+        left_out: Vec::new(),
     };
     validate_with(
         &ds,

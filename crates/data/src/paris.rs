@@ -89,6 +89,7 @@ pub fn read_paris(root: &Path) -> Result<Dataset, DataError> {
             samples: Vec::new(),
         }),
         capture: None,
+        left_out: Vec::new(),
     };
     validate_with(
         &ds,

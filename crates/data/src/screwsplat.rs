@@ -167,6 +167,7 @@ pub fn read_screwsplat_with_meta(dir: &Path) -> Result<(Dataset, WriteMeta), Dat
         eval,
         ground_truth,
         capture: None,
+        left_out: Vec::new(),
     };
     validate_with(
         &ds,

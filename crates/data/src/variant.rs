@@ -236,6 +236,7 @@ pub fn select_configurations(ds: &Dataset, keep: &[usize]) -> Result<Dataset, Da
         eval: Vec::new(),
         ground_truth,
         capture: ds.capture,
+        left_out: ds.left_out.clone(),
     })
 }
 
@@ -320,5 +321,6 @@ pub fn select_views(ds: &Dataset, n: usize, az: f64, half: f64) -> Result<Datase
         eval: Vec::new(),
         ground_truth,
         capture: ds.capture,
+        left_out: ds.left_out.clone(),
     })
 }

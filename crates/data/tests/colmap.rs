@@ -260,6 +260,75 @@ fn configurations_json_assigns_images_and_masks_take_out_the_background() {
 }
 
 #[test]
+fn photos_left_out_are_named_and_a_misspelt_or_unregistered_configuration_refused() {
+    let name = "photos_left_out_are_named_and_a_misspelt_or_unregistered_configuration_refused";
+    if !pycolmap::available(name) {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (root, _) = capture(tmp.path(), "text");
+    assert_eq!(read_colmap(&root).unwrap().warnings(), Vec::<String>::new());
+
+    // A photo of `open` that COLMAP did not register.
+    pattern(9)
+        .save(root.join("images/open/view_9.png"))
+        .unwrap();
+    let warnings = read_colmap(&root).unwrap().warnings();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(
+        warnings[0].contains("`open`") && warnings[0].contains("open/view_9.png"),
+        "{warnings:?}"
+    );
+
+    // A configuration none of whose photos COLMAP registered.
+    std::fs::create_dir_all(root.join("images/ajar")).unwrap();
+    pattern(10)
+        .save(root.join("images/ajar/view_10.png"))
+        .unwrap();
+    let err = read_colmap(&root).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        err.contains("`ajar`") && err.contains("no registered image"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(root.join("images/ajar")).unwrap();
+
+    // configurations.json: a registered view it leaves out, an unregistered
+    // photo it names, and a name that is nowhere.
+    let assign = |extra: &str| {
+        std::fs::write(
+            root.join("configurations.json"),
+            serde_json::to_vec(&json!({"configurations": [
+                {"name": "closed", "images": ["closed/view_0.png", "closed/view_1.png", "closed/view_2.png"]},
+                {"name": "open", "images": ["open/view_3.png", "open/view_4.png", extra]},
+            ]}))
+            .unwrap(),
+        )
+        .unwrap();
+    };
+    assign("open/view_9.png");
+    let warnings = read_colmap(&root).unwrap().warnings();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("`open`") && w.contains("open/view_9.png")),
+        "{warnings:?}"
+    );
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.contains("no configuration") && w.contains("open/view_5.png")),
+        "{warnings:?}"
+    );
+    assign("open/veiw_9.png");
+    let err = read_colmap(&root).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        err.contains("veiw_9.png") && err.contains("misspelt"),
+        "{err}"
+    );
+}
+
+#[test]
 fn distorted_images_are_undistorted_to_the_pinhole_camera() {
     if !pycolmap::available("distorted_images_are_undistorted_to_the_pinhole_camera") {
         return;

@@ -986,6 +986,7 @@ mod tests {
             eval: Vec::new(),
             ground_truth: None,
             capture: None,
+            left_out: Vec::new(),
         }
     }
 

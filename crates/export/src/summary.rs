@@ -589,6 +589,7 @@ mod tests {
             eval: Vec::new(),
             ground_truth: None,
             capture: None,
+            left_out: Vec::new(),
         };
         let opts = SummaryOptions {
             cell_width: 64,

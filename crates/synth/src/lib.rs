@@ -434,6 +434,7 @@ pub fn synthesize(
         eval: eval_configs,
         ground_truth: Some(GroundTruth { joints, samples }),
         capture: None,
+        left_out: Vec::new(),
     };
     let source_json = match source {
         ObjectSource::Builtin(n) => serde_json::json!({"builtin": n}),

@@ -126,6 +126,7 @@ pub fn small_dataset() -> Dataset {
             ],
         }),
         capture: None,
+        left_out: Vec::new(),
     }
 }
 

@@ -132,5 +132,6 @@ pub fn rendered(model: &Model, cameras: &[Camera], values: &[Vec<f64>], noise: b
         eval: Vec::new(),
         ground_truth: None,
         capture: None,
+        left_out: Vec::new(),
     }
 }
