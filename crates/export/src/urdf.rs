@@ -361,14 +361,17 @@ pub fn write_urdf(
     finish_links(&mut links, opts, &mut notes);
     let xml = urdf_xml(name, &links, &checked, opts, &size);
 
+    // Every file is encoded before the first is written, so that a mesh
+    // or texture that fails leaves the folder as it was; the URDF goes last.
+    let mut files: Vec<(PathBuf, Vec<u8>)> = Vec::new();
     let mut mesh_files = Vec::new();
     let mut textures = Vec::new();
-    create_dir(&dir.join("meshes"))?;
     let mut part_colours: Vec<Option<PartColours>> =
         (0..model.gaussians.n_parts).map(|_| None).collect();
     for link in &links {
         for (file, mesh) in &link.geometry {
             let path = dir.join(mesh_path(file));
+            mesh.validate()?;
             let part = part_of_file(file).min(part_colours.len().saturating_sub(1));
             let source = part_colours[part].get_or_insert_with(|| PartColours::new(model, part));
             let colours: Option<Vec<[f64; 3]>> =
@@ -383,9 +386,8 @@ pub fn write_urdf(
                 Some(colours) => {
                     let baked = bake(&mesh.triangles, &colours)?;
                     let (mtl, png) = (format!("{file}.mtl"), format!("{file}.png"));
-                    mesh.validate()?;
                     let obj = mesh.encode_obj_textured(&baked.uvs, &mtl, file)?;
-                    write_atomic(&path, obj.as_bytes())?;
+                    files.push((path.clone(), obj.into_bytes()));
                     let texture_path = dir.join("meshes").join(&png);
                     let mut bytes = Vec::new();
                     baked
@@ -395,27 +397,32 @@ pub fn write_urdf(
                             image::ImageFormat::Png,
                         )
                         .map_err(|e| ExportError::Options(format!("cannot encode {png}: {e}")))?;
-                    write_atomic(&texture_path, &bytes)?;
+                    files.push((texture_path.clone(), bytes));
                     let material = format!(
                         "# the colours of the part's Gaussians, per vertex, baked\nnewmtl {file}\nKa 0 0 0\nKd 1 1 1\nKs 0 0 0\nmap_Kd {png}\n"
                     );
-                    write_atomic(&dir.join("meshes").join(&mtl), material.as_bytes())?;
+                    files.push((dir.join("meshes").join(&mtl), material.into_bytes()));
                     textures.push(texture_path);
                 }
                 None => {
                     notes.push(format!(
                         "{file}: its part has no Gaussians to colour it; no texture"
                     ));
-                    mesh.write_obj(&path)?;
+                    files.push((path.clone(), mesh.encode_obj().into_bytes()));
                 }
             }
             mesh_files.push(path);
         }
         if let Some((hull, _)) = &link.collision {
             let path = dir.join(mesh_path(&collision_file(&link.name)));
-            hull.write_obj(&path)?;
+            hull.validate()?;
+            files.push((path.clone(), hull.encode_obj().into_bytes()));
             mesh_files.push(path);
         }
+    }
+    create_dir(&dir.join("meshes"))?;
+    for (path, bytes) in &files {
+        write_atomic(path, bytes)?;
     }
     let urdf = dir.join(format!("{name}.urdf"));
     write_atomic(&urdf, xml.as_bytes())?;
