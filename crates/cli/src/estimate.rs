@@ -27,9 +27,10 @@ pub struct EstimateArgs {
     /// layout `info` reads (for example one `eval/` folder).
     #[arg(long)]
     pub images: PathBuf,
-    /// Which configuration of `--images` to use when it holds several.
-    #[arg(long, default_value_t = 0)]
-    pub config: usize,
+    /// Which configuration of `--images` to use when it holds several: its
+    /// index or its name (a capture's folder under `images/`).
+    #[arg(long, default_value = "0")]
+    pub config: String,
     /// Views used, evenly chosen among the configuration's (default: 12,
     /// or all of them where there are fewer).
     #[arg(long, value_parser = crate::args::count(1, 100_000))]
@@ -99,6 +100,55 @@ impl Objective<'_> {
     }
 }
 
+/// The images' cameras in the frame of the run's model. A capture's run
+/// needs photos registered in the fit's own COLMAP reconstruction: their
+/// reader's normalisation is replaced by the fit's, after checking that
+/// the fit's photos, where the reconstruction holds them, give that frame
+/// back.
+fn in_run_frame(
+    ds: screwsplat_data::Dataset,
+    report: &screwsplat_run::RunReport,
+    images: &std::path::Path,
+) -> Result<screwsplat_data::Dataset> {
+    use screwsplat_data::colmap::{frame_difference, reframed};
+    match (&report.capture, &ds.capture) {
+        (None, None) => Ok(ds),
+        (Some(_), None) => bail!(
+            "the run was fitted from a COLMAP capture, but {} is not one: register the new photos \
+             in the fit's COLMAP reconstruction (colmap image_registrator) and give that",
+            images.display()
+        ),
+        (None, Some(_)) => bail!(
+            "{} is a COLMAP capture, but the run was not fitted from one: its cameras are in a frame \
+             the model does not share",
+            images.display()
+        ),
+        (Some(frame), Some(_)) => {
+            match frame_difference(&ds, frame, &report.configurations)
+                .map_err(anyhow::Error::msg)?
+            {
+                Some(d) if !d.is_small() => bail!(
+                    "{} is not the fit's COLMAP reconstruction: the fit's photos in it give a frame \
+                     {:.3} units, {:.1} % in scale and {:.2} degrees from the fit's; register the new \
+                     photos in the fit's reconstruction (colmap image_registrator)",
+                    images.display(),
+                    d.centre,
+                    100.0 * d.scale,
+                    d.rotation_deg
+                ),
+                Some(_) => {}
+                None => eprintln!(
+                    "warning: {} holds none of the fit's configurations ({}), so nothing shows that \
+                     it is the fit's COLMAP reconstruction; its poses are taken as being in the fit's frame",
+                    images.display(),
+                    report.configurations.join(", ")
+                ),
+            }
+            reframed(&ds, *frame).map_err(anyhow::Error::msg)
+        }
+    }
+}
+
 /// Runs `estimate`.
 pub fn estimate(a: &EstimateArgs) -> Result<()> {
     if let Some(out) = &a.out {
@@ -113,13 +163,22 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     }
     let started = Instant::now();
     let (model, report) = load_run(&a.run)?;
-    let ds = read_dataset(&a.images)?;
-    let Some(conf) = ds.configurations.get(a.config) else {
+    let ds = in_run_frame(read_dataset(&a.images)?, &report, &a.images)?;
+    let found = match a.config.parse::<usize>() {
+        Ok(k) => ds.configurations.get(k),
+        Err(_) => ds.configurations.iter().find(|c| c.name == a.config),
+    };
+    let Some(conf) = found else {
         bail!(
-            "--config {} does not exist: {} holds {} configuration(s)",
+            "--config {} does not exist: {} holds {} configuration(s) ({})",
             a.config,
             a.images.display(),
-            ds.configurations.len()
+            ds.configurations.len(),
+            ds.configurations
+                .iter()
+                .map(|c| c.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     };
     if conf.frames.is_empty() {
@@ -214,6 +273,18 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
         .map(|j| best.1.angle(0, j.screw))
         .collect();
     let seconds = started.elapsed().as_secs_f64();
+    // Slides in the capture's units too, as `capture_joints` gives them.
+    let capture_values: Option<Vec<f64>> = report.capture.map(|c| {
+        report
+            .joints
+            .iter()
+            .zip(&values)
+            .map(|(j, &v)| match j.kind {
+                screwsplat_math::JointKind::Revolute => v,
+                screwsplat_math::JointKind::Prismatic => c.length_from(v),
+            })
+            .collect()
+    });
     for (i, (j, v)) in report.joints.iter().zip(&values).enumerate() {
         if j.kind == screwsplat_math::JointKind::Revolute {
             println!(
@@ -221,6 +292,11 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
                 j.kind,
                 v,
                 v.to_degrees()
+            );
+        } else if let Some(c) = &capture_values {
+            println!(
+                "joint {i} ({}): {:.4} ({:.4} capture units)",
+                j.kind, v, c[i]
             );
         } else {
             println!("joint {i} ({}): {:.4}", j.kind, v);
@@ -234,7 +310,7 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
         seconds
     );
     if let Some(out) = &a.out {
-        let json = serde_json::json!({
+        let mut json = serde_json::json!({
             "angles": values,
             "types": report.joints.iter().map(|j| j.kind).collect::<Vec<_>>(),
             "loss": best.0,
@@ -245,6 +321,9 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
             "views": views.cams.len(),
             "seconds": seconds,
         });
+        if let Some(c) = capture_values {
+            json["capture_angles"] = serde_json::json!(c);
+        }
         write_file(out, &serde_json::to_vec_pretty(&json)?)?;
         println!("wrote {}", out.display());
     }

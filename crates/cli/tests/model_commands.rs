@@ -189,42 +189,8 @@ fn plan_follows_the_screw_and_refuses_bad_requests() {
 /// Renders the hand-built model with its lid at `value` from a few rig
 /// cameras and writes them as a one-configuration dataset.
 fn write_views(run: &Path, value: f64, out: &Path) {
-    use screwsplat_data::{Configuration, Dataset, Format, Frame, WriteMeta, write_dataset};
-    use screwsplat_model::{ReplicateOptions, load_model, replicate};
-    use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
-    let (m, _) = load_model(&run.join("model.ssm")).unwrap();
-    let mut angles = JointAngles::new(1, &m.screws.kinds());
-    angles.set_angle(0, 0, value);
-    let opts = ReplicateOptions {
-        active_gamma: 0.1,
-        min_alpha: 1.0 / 255.0,
-        sh_degree: 0,
-    };
-    let (g, _, _) = replicate(&m.gaussians, &m.screws, &angles, 0, &opts);
-    let cfg = RasterConfig {
-        background: [1.0; 3],
-        ..RasterConfig::default()
-    };
-    let rig = screwsplat_math::paper_rig(64, 48);
-    let frames = (0..8)
-        .map(|v| {
-            let cam = rig[v * 6];
-            let rgb = CpuBackend.forward(&g, &cam, &cfg).unwrap().images.rgb;
-            let img = image::RgbaImage::from_fn(64, 48, |x, y| {
-                let i = ((y * 64 + x) * 3) as usize;
-                let c = |k: usize| (rgb[i + k].clamp(0.0, 1.0) * 255.0).round() as u8;
-                image::Rgba([c(0), c(1), c(2), 255])
-            });
-            Frame {
-                name: format!("view_{v:02}"),
-                camera: cam,
-                image: img,
-                mask: None,
-                depth: None,
-                segmentation: None,
-            }
-        })
-        .collect();
+    use screwsplat_data::{Configuration, Dataset, Format, WriteMeta, write_dataset};
+    let frames = rendered_views(run, value, &RIG_VIEWS);
     let ds = Dataset {
         source: out.to_path_buf(),
         format: Format::Memory,
@@ -245,6 +211,55 @@ fn write_views(run: &Path, value: f64, out: &Path) {
         overwrite: true,
     };
     write_dataset(&ds, out, &meta).unwrap();
+}
+
+/// Eight cameras of the paper's rig (of 48), in opposite pairs.
+const RIG_VIEWS: [isize; 8] = [0, 6, 12, 18, 24, 30, 36, 42];
+
+/// The hand-built model with its lid at `value`, seen by the rig cameras
+/// `views` (`-i`: camera `i` moved twice as far from the object).
+fn rendered_views(run: &Path, value: f64, views: &[isize]) -> Vec<screwsplat_data::Frame> {
+    use screwsplat_data::Frame;
+    use screwsplat_model::{ReplicateOptions, load_model, replicate};
+    use screwsplat_render::{CpuBackend, RasterBackend, RasterConfig};
+    let (m, _) = load_model(&run.join("model.ssm")).unwrap();
+    let mut angles = JointAngles::new(1, &m.screws.kinds());
+    angles.set_angle(0, 0, value);
+    let opts = ReplicateOptions {
+        active_gamma: 0.1,
+        min_alpha: 1.0 / 255.0,
+        sh_degree: 0,
+    };
+    let (g, _, _) = replicate(&m.gaussians, &m.screws, &angles, 0, &opts);
+    let cfg = RasterConfig {
+        background: [1.0; 3],
+        ..RasterConfig::default()
+    };
+    let rig = screwsplat_math::paper_rig(64, 48);
+    views
+        .iter()
+        .map(|&v| {
+            // A negative index is that camera twice as far from the object.
+            let mut cam = rig[v.unsigned_abs()];
+            if v < 0 {
+                cam.world_to_camera.translation *= 2.0;
+            }
+            let rgb = CpuBackend.forward(&g, &cam, &cfg).unwrap().images.rgb;
+            let img = image::RgbaImage::from_fn(64, 48, |x, y| {
+                let i = ((y * 64 + x) * 3) as usize;
+                let c = |k: usize| (rgb[i + k].clamp(0.0, 1.0) * 255.0).round() as u8;
+                image::Rgba([c(0), c(1), c(2), 255])
+            });
+            Frame {
+                name: format!("view_{v:02}"),
+                camera: cam,
+                image: img,
+                mask: None,
+                depth: None,
+                segmentation: None,
+            }
+        })
+        .collect()
 }
 
 #[test]
@@ -278,6 +293,170 @@ fn estimate_recovers_the_value_of_new_views() {
         "4",
     ]);
     assert!(!ok && err.contains("--config 4 does not exist"), "{err}");
+}
+
+/// Writes a COLMAP text model of `photos` (capture-frame poses and
+/// images, named `<configuration>/<view>.png`) under `root`.
+fn write_colmap(root: &Path, photos: &[(String, screwsplat_math::Rigid, image::RgbaImage)]) {
+    use std::fmt::Write as _;
+    let k = screwsplat_math::paper_rig(64, 48)[0].intrinsics;
+    std::fs::create_dir_all(root.join("sparse/0")).unwrap();
+    std::fs::write(
+        root.join("sparse/0/cameras.txt"),
+        format!("1 PINHOLE 64 48 {} {} {} {}\n", k.fx, k.fy, k.cx, k.cy),
+    )
+    .unwrap();
+    let mut images = String::new();
+    for (i, (name, pose, img)) in photos.iter().enumerate() {
+        let q = screwsplat_math::glam::DQuat::from_mat3(&pose.rotation);
+        let t = pose.translation;
+        let _ = writeln!(
+            images,
+            "{} {} {} {} {} {} {} {} 1 {name}\n",
+            i + 1,
+            q.w,
+            q.x,
+            q.y,
+            q.z,
+            t.x,
+            t.y,
+            t.z
+        );
+        let p = root.join("images").join(name);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        img.save(&p).unwrap();
+    }
+    std::fs::write(root.join("sparse/0/images.txt"), images).unwrap();
+    std::fs::write(root.join("sparse/0/points3D.txt"), "").unwrap();
+}
+
+#[test]
+fn estimate_on_a_capture_takes_new_photos_into_the_fits_frame() {
+    use screwsplat_math::glam::DMat3;
+    use screwsplat_math::{CaptureFrame, Rigid};
+    let dir = tempfile::tempdir().unwrap();
+    write_run(dir.path());
+    // The capture: COLMAP's frame tilted, moved and at twice the scene's
+    // scale. The fit's frame is the normalisation of its training photos,
+    // which gives this one back: the eight rig views come in opposite
+    // pairs looking at the origin, and the tilt is the shortest turn of
+    // their mean up to z, as the normalisation picks it.
+    let tilt = DVec3::new(0.3, -0.5, 0.8).normalize();
+    let colmap = CaptureFrame {
+        scale: 0.5,
+        rotation: DMat3::from_quat(screwsplat_math::glam::DQuat::from_rotation_arc(
+            tilt,
+            DVec3::Z,
+        )),
+        centre: DVec3::new(3.0, -1.0, 2.0),
+    };
+    let shot = |value: f64, config: &str, other: &CaptureFrame, views: &[isize]| {
+        rendered_views(dir.path(), value, views)
+            .into_iter()
+            .map(|f| {
+                (
+                    format!("{config}/{}.png", f.name),
+                    other.pose_from(&f.camera.world_to_camera),
+                    f.image,
+                )
+            })
+            .collect::<Vec<(String, Rigid, image::RgbaImage)>>()
+    };
+    let training: Vec<_> = [
+        shot(0.0, "0", &colmap, &RIG_VIEWS),
+        shot(0.8, "1", &colmap, &RIG_VIEWS),
+    ]
+    .concat();
+    // The new photos from other cameras, on one side and twice as far
+    // away: with them the reader's own normalisation is not the fit's frame.
+    let new_views = [-1, -14, -27, -40, -3, -16];
+    let poses: Vec<Rigid> = training.iter().map(|p| p.1).collect();
+    let fit_frame = screwsplat_data::colmap::normalisation(&poses).unwrap();
+    assert!((fit_frame.centre - colmap.centre).length() < 1e-9);
+    assert!((fit_frame.scale - colmap.scale).abs() < 1e-9);
+    assert!((fit_frame.rotation * DVec3::X - colmap.rotation * DVec3::X).length() < 1e-9);
+    let report_path = dir.path().join("report.json");
+    let mut report: RunReport =
+        serde_json::from_slice(&std::fs::read(&report_path).unwrap()).unwrap();
+    report.set_capture(Some(fit_frame));
+    std::fs::write(&report_path, serde_json::to_vec_pretty(&report).unwrap()).unwrap();
+
+    // New photos with the lid at 0.5, registered with the fit's photos.
+    let same = dir.path().join("same");
+    write_colmap(
+        &same,
+        &[training.clone(), shot(0.5, "now", &colmap, &new_views)].concat(),
+    );
+    let out = dir.path().join("estimate.json");
+    let run = dir.path().to_str().unwrap();
+    let (ok, stdout, err) = screwsplat(&[
+        "estimate",
+        run,
+        "--images",
+        same.to_str().unwrap(),
+        "--config",
+        "now",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "estimate failed: {err}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let got = v["angles"][0].as_f64().unwrap();
+    assert!(
+        (got - 0.5).abs() < 0.5f64.to_radians(),
+        "estimated {got} rad, true 0.5 rad\n{stdout}"
+    );
+    assert_eq!(
+        v["capture_angles"][0].as_f64(),
+        Some(got),
+        "a hinge's value has no unit"
+    );
+
+    // Another reconstruction of the same photos (another frame): refused.
+    let other = CaptureFrame {
+        scale: 0.8,
+        rotation: DMat3::from_rotation_y(-0.4),
+        centre: DVec3::new(-1.0, 0.5, 0.0),
+    };
+    let moved = dir.path().join("moved");
+    write_colmap(
+        &moved,
+        &[
+            shot(0.0, "0", &other, &RIG_VIEWS),
+            shot(0.8, "1", &other, &RIG_VIEWS),
+            shot(0.5, "now", &other, &new_views),
+        ]
+        .concat(),
+    );
+    let (ok, _, err) = screwsplat(&[
+        "estimate",
+        run,
+        "--images",
+        moved.to_str().unwrap(),
+        "--config",
+        "now",
+    ]);
+    assert!(
+        !ok && err.contains("not the fit's COLMAP reconstruction"),
+        "{err}"
+    );
+    // Photos that are no capture at all: refused, saying what to give.
+    let plain = dir.path().join("plain");
+    write_views(dir.path(), 0.5, &plain);
+    let (ok, _, err) = screwsplat(&["estimate", run, "--images", plain.to_str().unwrap()]);
+    assert!(!ok && err.contains("image_registrator"), "{err}");
+    let (ok, _, err) = screwsplat(&[
+        "estimate",
+        run,
+        "--images",
+        same.to_str().unwrap(),
+        "--config",
+        "later",
+    ]);
+    assert!(
+        !ok && err.contains("--config later does not exist") && err.contains("now"),
+        "{err}"
+    );
 }
 
 #[test]

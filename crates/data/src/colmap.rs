@@ -827,6 +827,85 @@ pub fn normalisation(cameras: &[Rigid]) -> Result<CaptureFrame, String> {
     })
 }
 
+/// How one capture frame differs from another, measured in the scene
+/// frame of the second.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameDifference {
+    /// Distance between the two scene origins (scene units, where the
+    /// cameras are about 1 away).
+    pub centre: f64,
+    /// Relative difference of the scales.
+    pub scale: f64,
+    /// Angle between the two rotations (degrees).
+    pub rotation_deg: f64,
+}
+
+impl FrameDifference {
+    /// Whether the two frames agree as closely as two bundle adjustments of
+    /// one reconstruction do.
+    pub fn is_small(&self) -> bool {
+        self.centre <= SAME_FRAME_CENTRE
+            && self.scale <= SAME_FRAME_SCALE
+            && self.rotation_deg <= SAME_FRAME_ROTATION_DEG
+    }
+}
+
+/// Largest origin offset (scene units) of frames taken as the same.
+pub const SAME_FRAME_CENTRE: f64 = 0.02;
+/// Largest relative scale difference of frames taken as the same.
+pub const SAME_FRAME_SCALE: f64 = 0.02;
+/// Largest rotation (degrees) between frames taken as the same.
+pub const SAME_FRAME_ROTATION_DEG: f64 = 2.0;
+
+/// `ds`, a capture, with its cameras moved from the frame its reader chose
+/// into `frame`: the frame of a fit whose photos were registered in the
+/// same COLMAP reconstruction as these.
+pub fn reframed(ds: &Dataset, frame: CaptureFrame) -> Result<Dataset, String> {
+    let own = ds
+        .capture
+        .ok_or("the images are not a COLMAP capture, so they have no capture frame")?;
+    let mut out = ds.clone();
+    for c in out.configurations.iter_mut().chain(out.eval.iter_mut()) {
+        for f in &mut c.frames {
+            f.camera.world_to_camera = frame.pose_into(&own.pose_from(&f.camera.world_to_camera));
+        }
+    }
+    out.capture = Some(frame);
+    Ok(out)
+}
+
+/// How the normalisation of the cameras of `ds`'s configurations named in
+/// `names` differs from `frame`; `None` where none of them is in `ds`. A
+/// fit's photos registered again with new ones give back the fit's frame
+/// within [`FrameDifference::is_small`]; another reconstruction does not.
+pub fn frame_difference(
+    ds: &Dataset,
+    frame: &CaptureFrame,
+    names: &[String],
+) -> Result<Option<FrameDifference>, String> {
+    let own = ds
+        .capture
+        .ok_or("the images are not a COLMAP capture, so they have no capture frame")?;
+    let poses: Vec<Rigid> = ds
+        .configurations
+        .iter()
+        .filter(|c| names.contains(&c.name))
+        .flat_map(|c| &c.frames)
+        .map(|f| own.pose_from(&f.camera.world_to_camera))
+        .collect();
+    if poses.is_empty() {
+        return Ok(None);
+    }
+    let other = normalisation(&poses)?;
+    let turn = other.rotation * frame.rotation.transpose();
+    let cos = ((turn.x_axis.x + turn.y_axis.y + turn.z_axis.z - 1.0) / 2.0).clamp(-1.0, 1.0);
+    Ok(Some(FrameDifference {
+        centre: frame.point_into(other.centre).length(),
+        scale: (other.scale / frame.scale - 1.0).abs(),
+        rotation_deg: cos.acos().to_degrees(),
+    }))
+}
+
 /// Reads a COLMAP dataset root (see the module documentation).
 pub fn read_colmap(root: &Path) -> Result<Dataset, DataError> {
     let dir = sparse_dir(root).ok_or_else(|| {

@@ -47,6 +47,14 @@ impl CaptureFrame {
         let t = self.scale * (w2c.rotation * self.centre + w2c.translation);
         Rigid::new(r, t)
     }
+
+    /// A scene world-to-camera pose as a capture one: the inverse of
+    /// [`CaptureFrame::pose_into`].
+    pub fn pose_from(&self, w2c: &Rigid) -> Rigid {
+        let r = w2c.rotation * self.rotation;
+        let t = w2c.translation / self.scale - r * self.centre;
+        Rigid::new(r, t)
+    }
 }
 
 #[cfg(test)]
@@ -64,6 +72,16 @@ mod tests {
         assert!((f.point_from(f.point_into(p)) - p).length() < 1e-12);
         assert!((f.direction_from(f.rotation * DVec3::Y) - DVec3::Y).length() < 1e-12);
         assert_eq!(f.length_from(0.5), 2.0);
+        let pose = Rigid::new(DMat3::from_rotation_z(0.3), DVec3::new(-0.2, 0.5, 1.5));
+        let back = f.pose_into(&f.pose_from(&pose));
+        assert!(
+            (back.rotation - pose.rotation)
+                .abs()
+                .to_cols_array()
+                .iter()
+                .all(|d| *d < 1e-12)
+        );
+        assert!((back.translation - pose.translation).length() < 1e-12);
         // A camera sees a capture point where its scene pose sees the
         // scene point, a quarter as far away.
         let w2c = Rigid::new(DMat3::from_rotation_y(0.4), DVec3::new(0.1, 0.2, 3.0));
