@@ -31,6 +31,12 @@ pub struct EstimateArgs {
     /// index or its name (a capture's folder under `images/`).
     #[arg(long, default_value = "0")]
     pub config: String,
+    /// Divide the images' width and height by this factor on reading, as
+    /// `fit --downscale` does: estimate at the size the fit saw (on a
+    /// capture fitted with `--downscale 3`, full-size photos put a slide
+    /// 3.3 mm off where photos at the fit's size put it within 0.12 mm).
+    #[arg(long, default_value_t = 1, value_parser = crate::args::count(1, screwsplat_data::MAX_DOWNSCALE as usize))]
+    pub downscale: usize,
     /// Views used, evenly chosen among the configuration's (default: 12,
     /// or all of them where there are fewer).
     #[arg(long, value_parser = crate::args::count(1, 100_000))]
@@ -163,7 +169,10 @@ pub fn estimate(a: &EstimateArgs) -> Result<()> {
     }
     let started = Instant::now();
     let (model, report) = load_run(&a.run)?;
-    let ds = in_run_frame(read_dataset(&a.images)?, &report, &a.images)?;
+    let ds = read_dataset(&a.images)?
+        .downscaled(a.downscale as u32)
+        .map_err(anyhow::Error::msg)?;
+    let ds = in_run_frame(ds, &report, &a.images)?;
     let found = match a.config.parse::<usize>() {
         Ok(k) => ds.configurations.get(k),
         Err(_) => ds.configurations.iter().find(|c| c.name == a.config),

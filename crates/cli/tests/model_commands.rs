@@ -293,6 +293,34 @@ fn estimate_recovers_the_value_of_new_views() {
         "4",
     ]);
     assert!(!ok && err.contains("--config 4 does not exist"), "{err}");
+    // At half the size, as after `fit --downscale 2`: 32x24 images of a
+    // box a fifth of the view across pin the lid less well.
+    let (ok, stdout, err) = screwsplat(&[
+        "estimate",
+        dir.path().to_str().unwrap(),
+        "--images",
+        views.to_str().unwrap(),
+        "--downscale",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "estimate --downscale 2 failed: {err}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    let half = v["angles"][0].as_f64().unwrap();
+    assert!(
+        (half - 0.5).abs() < 5f64.to_radians(),
+        "estimated {half} rad at half size, true 0.5 rad\n{stdout}"
+    );
+    let (ok, _, err) = screwsplat(&[
+        "estimate",
+        dir.path().to_str().unwrap(),
+        "--images",
+        views.to_str().unwrap(),
+        "--downscale",
+        "0",
+    ]);
+    assert!(!ok && err.contains("--downscale"), "{err}");
 }
 
 /// Writes a COLMAP text model of `photos` (capture-frame poses and
