@@ -34,7 +34,7 @@ pub struct EstimateArgs {
     /// Divide the images' width and height by this factor on reading, as
     /// `fit --downscale` does: estimate at the size the fit saw (on a
     /// capture fitted with `--downscale 3`, full-size photos put a slide
-    /// 3.3 mm off where photos at the fit's size put it within 0.12 mm).
+    /// 3.3 mm off where photos at the fit's size put it within 0.06 mm).
     #[arg(long, default_value_t = 1, value_parser = crate::args::count(1, screwsplat_data::MAX_DOWNSCALE as usize))]
     pub downscale: usize,
     /// Views used, evenly chosen among the configuration's (default: 12,
