@@ -262,6 +262,18 @@ fn rendered_views(run: &Path, value: f64, views: &[isize]) -> Vec<screwsplat_dat
         .collect()
 }
 
+/// Runs `estimate` on `run` with `args` after the run, writing `out`, and
+/// gives the first joint's value and the command's output.
+fn estimated(run: &Path, args: &[&str], out: &Path) -> (f64, serde_json::Value, String) {
+    let mut all = vec!["estimate", run.to_str().unwrap()];
+    all.extend_from_slice(args);
+    all.extend(["--out", out.to_str().unwrap()]);
+    let (ok, stdout, err) = screwsplat(&all);
+    assert!(ok, "estimate {args:?} failed: {err}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(out).unwrap()).unwrap();
+    (v["angles"][0].as_f64().unwrap(), v, stdout)
+}
+
 #[test]
 fn estimate_recovers_the_value_of_new_views() {
     let dir = tempfile::tempdir().unwrap();
@@ -269,17 +281,8 @@ fn estimate_recovers_the_value_of_new_views() {
     let views = dir.path().join("views");
     write_views(dir.path(), 0.5, &views);
     let out = dir.path().join("estimate.json");
-    let (ok, stdout, err) = screwsplat(&[
-        "estimate",
-        dir.path().to_str().unwrap(),
-        "--images",
-        views.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(ok, "estimate failed: {err}");
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
-    let got = v["angles"][0].as_f64().unwrap();
+    let images = views.to_str().unwrap();
+    let (got, _, stdout) = estimated(dir.path(), &["--images", images], &out);
     assert!(
         (got - 0.5).abs() < 2f64.to_radians(),
         "estimated {got} rad, true 0.5 rad\n{stdout}"
@@ -295,19 +298,7 @@ fn estimate_recovers_the_value_of_new_views() {
     assert!(!ok && err.contains("--config 4 does not exist"), "{err}");
     // At half the size, as after `fit --downscale 2`: 32x24 images of a
     // box a fifth of the view across pin the lid less well.
-    let (ok, stdout, err) = screwsplat(&[
-        "estimate",
-        dir.path().to_str().unwrap(),
-        "--images",
-        views.to_str().unwrap(),
-        "--downscale",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(ok, "estimate --downscale 2 failed: {err}");
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
-    let half = v["angles"][0].as_f64().unwrap();
+    let (half, _, stdout) = estimated(dir.path(), &["--images", images, "--downscale", "2"], &out);
     assert!(
         (half - 0.5).abs() < 5f64.to_radians(),
         "estimated {half} rad at half size, true 0.5 rad\n{stdout}"
@@ -417,19 +408,11 @@ fn estimate_on_a_capture_takes_new_photos_into_the_fits_frame() {
     );
     let out = dir.path().join("estimate.json");
     let run = dir.path().to_str().unwrap();
-    let (ok, stdout, err) = screwsplat(&[
-        "estimate",
-        run,
-        "--images",
-        same.to_str().unwrap(),
-        "--config",
-        "now",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(ok, "estimate failed: {err}");
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
-    let got = v["angles"][0].as_f64().unwrap();
+    let (got, v, stdout) = estimated(
+        dir.path(),
+        &["--images", same.to_str().unwrap(), "--config", "now"],
+        &out,
+    );
     assert!(
         (got - 0.5).abs() < 0.5f64.to_radians(),
         "estimated {got} rad, true 0.5 rad\n{stdout}"
